@@ -1,0 +1,71 @@
+"""``python -m sb3_slil.experts``: train experts, record demonstrations, measure expert and random returns."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from sb3_slil.common.errors import SLILInputError
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m sb3_slil.experts", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    train = sub.add_parser("train", help="train a task's expert with RL-Zoo's TRPO hyperparameters (resumable)")
+    train.add_argument("--env", required=True, help="task id, e.g. Walker2d-v4 or sb3_slil/Reacher4-v0")
+    train.add_argument("--timesteps", type=int, default=None, help="per-mode budget (default: the task's)")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--out", type=Path, default=None, help="expert folder (default: bundled package data)")
+    train.add_argument("--run-dir", type=Path, default=None, help="checkpoint folder (default: in the cache)")
+    train.add_argument("--checkpoint-every", type=int, default=50_000, help="env steps between checkpoints")
+    train.add_argument("--mode", type=int, action="append", default=None, help="train only this mode index")
+    train.add_argument("--no-progress", action="store_true")
+
+    record = sub.add_parser("record", help="record expert demonstrations (npz, read back without pickle)")
+    record.add_argument("--env", required=True)
+    record.add_argument("--n-episodes", type=int, required=True)
+    record.add_argument("--seed", type=int, default=0)
+    record.add_argument("--expert", type=Path, default=None, help="expert folder (default: bundled)")
+    record.add_argument("--out", type=Path, default=None, help="output .npz (default: bundled train split)")
+
+    stats = sub.add_parser("stats", help="expert and random-policy return over fresh episodes")
+    stats.add_argument("--env", required=True)
+    stats.add_argument("--n-episodes", type=int, default=50)
+    stats.add_argument("--seed", type=int, default=1000)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)  # two jobs share this machine's two cores
+    try:
+        if args.command == "train":
+            from sb3_slil.experts.training import train_expert
+
+            out = train_expert(args.env, args.out, args.run_dir, args.timesteps, args.seed, args.checkpoint_every,
+                               not args.no_progress, args.mode)
+            print(f"expert for {args.env} in {out}")
+        elif args.command == "record":
+            from sb3_slil.experts.demonstrations import record_demonstrations
+
+            out = record_demonstrations(args.env, args.n_episodes, args.seed, args.out, expert=args.expert)
+            print(f"{args.n_episodes} episodes of {args.env} in {out}")
+        else:
+            import json
+
+            from sb3_slil.experts.evaluation import measure_stats
+
+            print(json.dumps(measure_stats(args.env, args.n_episodes, args.seed), indent=2))
+    except (SLILInputError, KeyError) as exc:
+        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"error: {message}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

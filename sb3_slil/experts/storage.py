@@ -1,0 +1,102 @@
+"""Bundled experts on disk: a manifest (``expert.json``), one SB3 zip per mode and its observation statistics.
+
+Layout of ``<data>/experts/<slug>/``::
+
+    expert.json             {"env_id", "algo", "modes": [{"env_kwargs", "probability", "model", "normalization"}]}
+    mode0.zip               SB3 model of mode 0
+    mode0_normalization.npz VecNormalize observation statistics of mode 0 (absent when trained without)
+
+Statistics are stored as plain arrays (``np.load(allow_pickle=False)``), not as SB3's pickled VecNormalize.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Dict, Optional, Union
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_slil.common.atomic import atomic_path, write_text_atomic
+from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.paths import DATA_DIR, slug
+from sb3_slil.experts.policy import Expert, ExpertComponent, ObservationNormalizer
+
+MANIFEST = "expert.json"
+
+
+def expert_dir(env_id: str, root: Optional[Path] = None) -> Path:
+    return Path(root or DATA_DIR / "experts") / slug(env_id)
+
+
+def save_vecnormalize(path: Path, venv: VecNormalize) -> None:
+    """All of a VecNormalize's running statistics (enough to resume training), as plain arrays."""
+    arrays: Dict[str, np.ndarray] = {
+        "obs_mean": venv.obs_rms.mean, "obs_var": venv.obs_rms.var, "obs_count": np.asarray(venv.obs_rms.count),
+        "ret_mean": np.asarray(venv.ret_rms.mean), "ret_var": np.asarray(venv.ret_rms.var),
+        "ret_count": np.asarray(venv.ret_rms.count),
+        "clip_obs": np.asarray(venv.clip_obs), "clip_reward": np.asarray(venv.clip_reward),
+        "epsilon": np.asarray(venv.epsilon), "gamma": np.asarray(venv.gamma),
+        "norm_obs": np.asarray(venv.norm_obs), "norm_reward": np.asarray(venv.norm_reward),
+    }
+    with atomic_path(path, suffix=".npz") as tmp:
+        np.savez(tmp, **arrays)
+
+
+def restore_vecnormalize(path: Path, venv: VecNormalize) -> None:
+    with np.load(path, allow_pickle=False) as data:
+        venv.obs_rms.mean, venv.obs_rms.var = data["obs_mean"].copy(), data["obs_var"].copy()
+        venv.obs_rms.count = float(data["obs_count"])
+        venv.ret_rms.mean, venv.ret_rms.var = data["ret_mean"].copy(), data["ret_var"].copy()
+        venv.ret_rms.count = float(data["ret_count"])
+
+
+def load_normalizer(path: Path) -> ObservationNormalizer:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if not bool(data["norm_obs"]):
+                return ObservationNormalizer(np.zeros_like(data["obs_mean"]), np.ones_like(data["obs_var"]),
+                                             np.inf, 0.0)
+            return ObservationNormalizer(
+                data["obs_mean"].copy(), data["obs_var"].copy(), float(data["clip_obs"]), float(data["epsilon"])
+            )
+    except (OSError, KeyError, ValueError) as exc:
+        raise SLILInputError(f"{path}: not a readable normalization file ({exc})") from None
+
+
+def write_manifest(directory: Path, manifest: dict) -> None:
+    write_text_atomic(directory / MANIFEST, json.dumps(manifest, indent=2) + "\n")
+
+
+def load_expert(env_id_or_path: Union[str, Path], seed: int = 0, device: str = "cpu") -> Expert:
+    """The expert of a task (bundled) or in a folder, as an :class:`Expert` with SB3's ``predict``.
+
+    :param env_id_or_path: a task id (``"Walker2d-v4"``) or a folder holding ``expert.json``.
+    :param seed: seeds the mixture's mode draws.
+    """
+    from sb3_contrib import TRPO
+    from stable_baselines3 import PPO, SAC
+
+    algos = {"trpo": TRPO, "ppo": PPO, "sac": SAC}
+    candidate = Path(env_id_or_path)
+    directory = candidate if (candidate / MANIFEST).is_file() else expert_dir(str(env_id_or_path))
+    manifest_path = directory / MANIFEST
+    if not manifest_path.is_file():
+        raise SLILInputError(f"no expert for {env_id_or_path!r}: {manifest_path} does not exist "
+                             f"(train one with `python -m sb3_slil.experts train --env {env_id_or_path}`)")
+    try:
+        manifest = json.loads(manifest_path.read_text())
+        algo = algos[manifest["algo"]]
+        modes = manifest["modes"]
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise SLILInputError(f"{manifest_path}: malformed expert manifest ({exc!r})") from None
+    components = []
+    for k, mode in enumerate(modes):
+        model_path = directory / mode["model"]
+        if not model_path.is_file():
+            raise SLILInputError(f"{manifest_path}: mode {k} model {model_path} is missing")
+        model = algo.load(model_path, device=device)
+        normalizer = load_normalizer(directory / mode["normalization"]) if mode.get("normalization") else None
+        components.append(ExpertComponent(model, normalizer))
+    return Expert(components, [m["probability"] for m in modes], seed=seed)

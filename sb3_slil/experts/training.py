@@ -1,0 +1,180 @@
+"""Train a task's expert the way the paper did: TRPO (sb3-contrib) with RL-Zoo's tuned hyperparameters.
+
+Each mode of a task gets its own run folder with checkpoints; a killed run resumes from its last complete
+checkpoint.  A checkpoint is a folder written in full before the ``latest`` pointer is moved to it with one
+``os.replace``, so model and normalization statistics always match.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any, Dict, Optional, Tuple
+
+import gymnasium as gym
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+from sb3_slil.common.atomic import copy_atomic, write_text_atomic
+from sb3_slil.common.paths import cache_dir, slug
+from sb3_slil.common.zoo_config import read_zoo_entry, zoo_hyperparams_file
+from sb3_slil.experts.storage import expert_dir, restore_vecnormalize, save_vecnormalize, write_manifest
+from sb3_slil.tasks import Task, get_task
+
+#: keys of an RL-Zoo entry that configure the experiment rather than the algorithm
+_ZOO_ONLY_KEYS = ("n_envs", "n_timesteps", "normalize", "policy", "env_wrapper", "frame_stack")
+
+
+def trpo_config(task: Task) -> Tuple[Dict[str, Any], int, Dict[str, Any] | None, int]:
+    """(TRPO kwargs, n_envs, VecNormalize kwargs or None, n_timesteps) from RL-Zoo's ``trpo.yml``."""
+    entry = read_zoo_entry(zoo_hyperparams_file("trpo"), task.zoo_hyperparams or task.env_id)
+    normalize = entry.get("normalize", False)
+    normalize_kwargs = (dict(normalize) if isinstance(normalize, dict) else {}) if normalize else None
+    algo_kwargs = {k: v for k, v in entry.items() if k not in _ZOO_ONLY_KEYS}
+    algo_kwargs["policy"] = entry.get("policy", "MlpPolicy")
+    n_timesteps = int(task.n_timesteps or entry["n_timesteps"])
+    return algo_kwargs, int(entry.get("n_envs", 1)), normalize_kwargs, n_timesteps
+
+
+class _Checkpointer(BaseCallback):
+    """Saves model and VecNormalize statistics every ``every`` steps and at the end of training."""
+
+    def __init__(self, run: "ModeRun", every: int):
+        super().__init__()
+        self.run, self.every, self._last = run, every, 0
+
+    def _on_training_start(self) -> None:
+        self._last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last >= self.every:
+            checkpoint = self.run.save_checkpoint(self.model)
+            self._last = self.num_timesteps
+            if self.verbose:
+                print(f"checkpoint {checkpoint}", flush=True)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.run.save_checkpoint(self.model)
+
+
+class ModeRun:
+    """The run folder of one mode of one task: checkpoints, a ``latest`` pointer and a ``done`` marker."""
+
+    def __init__(self, directory: Path):
+        self.directory = Path(directory)
+
+    @property
+    def latest(self) -> Optional[Path]:
+        pointer = self.directory / "latest"
+        if not pointer.is_file():
+            return None
+        checkpoint = self.directory / pointer.read_text().strip()
+        return checkpoint if (checkpoint / "model.zip").is_file() else None
+
+    @property
+    def done(self) -> bool:
+        return (self.directory / "done.json").is_file()
+
+    def save_checkpoint(self, model) -> Path:
+        checkpoint = self.directory / f"ckpt-{model.num_timesteps:09d}"
+        if checkpoint.exists():
+            shutil.rmtree(checkpoint)
+        checkpoint.mkdir(parents=True)
+        model.save(checkpoint / "model.zip")
+        venv = model.get_vec_normalize_env()
+        if venv is not None:
+            save_vecnormalize(checkpoint / "vecnormalize.npz", venv)
+        previous = self.latest
+        write_text_atomic(self.directory / "latest", checkpoint.name)
+        if previous is not None and previous != checkpoint:
+            shutil.rmtree(previous, ignore_errors=True)
+        return checkpoint
+
+
+def _make_venv(env_id: str, env_kwargs: Dict[str, Any], n_envs: int, seed: int,
+               normalize_kwargs: Dict[str, Any] | None) -> VecEnv:
+    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
+    if normalize_kwargs is not None:
+        venv = VecNormalize(venv, **normalize_kwargs)
+    return venv
+
+
+def train_mode(task: Task, mode_index: int, run: ModeRun, n_timesteps: int, seed: int,
+               checkpoint_every: int, progress_bar: bool, verbose: int = 0):
+    """Train (or resume, or skip when done) one mode's TRPO expert; returns the run's last checkpoint."""
+    from sb3_contrib import TRPO
+
+    if run.done and run.latest is not None:
+        return run.latest
+    algo_kwargs, n_envs, normalize_kwargs, _ = trpo_config(task)
+    venv = _make_venv(task.env_id, task.modes[mode_index].env_kwargs, n_envs, seed, normalize_kwargs)
+    latest = run.latest
+    if latest is None:
+        model = TRPO(env=venv, seed=seed, verbose=verbose, **algo_kwargs)
+    else:
+        if normalize_kwargs is not None:
+            restore_vecnormalize(latest / "vecnormalize.npz", venv)
+        model = TRPO.load(latest / "model.zip", env=venv, device="cpu")
+        print(f"resuming {task.env_id} mode {mode_index} from {latest} ({model.num_timesteps} steps done)")
+    remaining = n_timesteps - model.num_timesteps
+    if remaining > 0:
+        checkpointer = _Checkpointer(run, checkpoint_every)
+        checkpointer.verbose = int(not progress_bar)
+        model.learn(remaining, callback=checkpointer, reset_num_timesteps=latest is None,
+                    progress_bar=progress_bar)
+    else:
+        run.save_checkpoint(model)
+    write_text_atomic(run.directory / "done.json", json.dumps({"num_timesteps": model.num_timesteps}) + "\n")
+    venv.close()
+    return run.latest
+
+
+def train_expert(env_id: str, out_dir: Optional[Path] = None, run_dir: Optional[Path] = None,
+                 n_timesteps: Optional[int] = None, seed: int = 0, checkpoint_every: int = 50_000,
+                 progress_bar: bool = True, modes: Optional[list] = None) -> Path:
+    """Train every mode of ``env_id``'s expert and write it (manifest last) to ``out_dir``.
+
+    :param out_dir: where the finished expert goes; default: the package's bundled data.
+    :param run_dir: checkpoints; default ``<cache>/expert_runs/<slug>``.
+    :param n_timesteps: per-mode budget; default: the task's (RL-Zoo's ``n_timesteps`` unless overridden).
+    :param modes: only these mode indices (the manifest is written once all modes have finished).
+    """
+    task = get_task(env_id)
+    gym.spec(env_id)  # fail early, with gymnasium's own message, on an env that cannot be made
+    out_dir = Path(out_dir) if out_dir is not None else expert_dir(env_id)
+    run_dir = Path(run_dir) if run_dir is not None else cache_dir() / "expert_runs" / task.slug
+    _, _, normalize_kwargs, default_steps = trpo_config(task)
+    budget = int(n_timesteps or default_steps)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for k, mode in enumerate(task.modes):
+        model_name, norm_name = f"mode{k}.zip", f"mode{k}_normalization.npz"
+        entry = {"env_kwargs": mode.env_kwargs, "probability": mode.probability, "model": model_name,
+                 "normalization": norm_name if normalize_kwargs is not None else None}
+        if mode.same_expert_as is not None:
+            entry["same_expert_as"] = mode.same_expert_as
+        entries.append(entry)
+        if modes is not None and k not in modes:
+            continue
+        if mode.same_expert_as is not None:
+            # e.g. HalfCheetah2's forward runner is HalfCheetah-v4's expert: train (or reuse) that one.
+            source = expert_dir(mode.same_expert_as, out_dir.parent)
+            if not (source / "expert.json").is_file():
+                train_expert(mode.same_expert_as, source, run_dir.parent / slug(mode.same_expert_as),
+                             n_timesteps, seed, checkpoint_every, progress_bar)
+            copy_atomic(source / "mode0.zip", out_dir / model_name)
+            if entry["normalization"]:
+                copy_atomic(source / "mode0_normalization.npz", out_dir / norm_name)
+            continue
+        checkpoint = train_mode(task, k, ModeRun(run_dir / f"mode{k}"), budget, seed + k, checkpoint_every,
+                                progress_bar)
+        copy_atomic(checkpoint / "model.zip", out_dir / model_name)
+        if entry["normalization"]:
+            copy_atomic(checkpoint / "vecnormalize.npz", out_dir / norm_name)
+    if all((out_dir / e["model"]).is_file() for e in entries):
+        write_manifest(out_dir, {"env_id": env_id, "algo": "trpo", "n_timesteps_per_mode": budget,
+                                 "seed": seed, "modes": entries})
+    return out_dir

@@ -1,0 +1,101 @@
+"""The paper's ten tasks (§5) and what each needs from an expert.
+
+The four new tasks are registered with gymnasium through the ``gymnasium.envs`` entry point (see setup.cfg), so
+``gym.make("sb3_slil/Reacher4-v0")`` works in any program once the package is installed.  This module must stay
+light: gymnasium imports it on ``import gymnasium``, so it imports neither torch nor MuJoCo.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional, Tuple
+
+from sb3_slil.common.paths import slug
+
+NAMESPACE = "sb3_slil"
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One mode of a task: the env kwargs its per-mode expert trains under and how often the expert picks it."""
+
+    env_kwargs: Dict[str, Any]
+    probability: float
+    #: a task whose expert for this mode is the same as another task's (trained once, copied)
+    same_expert_as: Optional[str] = None
+
+
+@dataclass(frozen=True)
+class Task:
+    """A task of the paper: the env id, its modes (one for unimodal tasks) and the RL-Zoo entry its expert uses."""
+
+    env_id: str
+    modes: Tuple[Mode, ...] = (Mode({}, 1.0),)
+    #: the key of RL-Zoo's trpo.yml whose hyperparameters train the expert
+    zoo_hyperparams: Optional[str] = None
+    #: expert training budget in env steps (per mode); None means RL-Zoo's n_timesteps
+    n_timesteps: Optional[int] = None
+    extra: Dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def multimodal(self) -> bool:
+        return len(self.modes) > 1
+
+    @property
+    def slug(self) -> str:
+        return slug(self.env_id)
+
+
+def _reacher_modes(n_targets: int) -> Tuple[Mode, ...]:
+    return tuple(Mode({"target": k}, 1.0 / n_targets) for k in range(n_targets))
+
+
+TASKS: Dict[str, Task] = {
+    task.env_id: task
+    for task in [
+        Task("CartPole-v1", zoo_hyperparams="CartPole-v1"),
+        # Reacher-v4 has no TRPO entry in RL-Zoo; its PyBullet twin's entry is the nearest tuned one.
+        Task(f"{NAMESPACE}/Reacher1-v0", _reacher_modes(1), "ReacherBulletEnv-v0", n_timesteps=200_000),
+        Task(f"{NAMESPACE}/Reacher2-v0", _reacher_modes(2), "ReacherBulletEnv-v0", n_timesteps=200_000),
+        Task(f"{NAMESPACE}/Reacher4-v0", _reacher_modes(4), "ReacherBulletEnv-v0", n_timesteps=200_000),
+        Task("Hopper-v4", zoo_hyperparams="Hopper-v4"),
+        Task("Walker2d-v4", zoo_hyperparams="Walker2d-v4"),
+        Task("HalfCheetah-v4", zoo_hyperparams="HalfCheetah-v4"),
+        Task(
+            f"{NAMESPACE}/HalfCheetah2-v0",
+            (Mode({"direction": 1}, 0.5, same_expert_as="HalfCheetah-v4"), Mode({"direction": -1}, 0.5)),
+            "HalfCheetah-v4",
+        ),
+        Task("Ant-v4", zoo_hyperparams="Ant-v4"),
+        Task("Humanoid-v4", zoo_hyperparams="Humanoid-v4"),
+    ]
+}
+
+#: the paper's ten tasks, in the paper's order
+TASK_IDS: List[str] = list(TASKS)
+
+
+def get_task(env_id: str) -> Task:
+    """The :class:`Task` for ``env_id``, or a one-line error that lists the known ones."""
+    try:
+        return TASKS[env_id]
+    except KeyError:
+        raise KeyError(f"unknown task {env_id!r}; the paper's tasks are: {', '.join(TASK_IDS)}") from None
+
+
+def register_envs() -> None:
+    """Entry point called by gymnasium (inside the ``sb3_slil`` namespace) to register the new tasks."""
+    from gymnasium.envs.registration import register, registry
+
+    new = {
+        "Reacher1-v0": ("sb3_slil.tasks.reacher:MultiTargetReacherEnv", {"n_targets": 1}, 50),
+        "Reacher2-v0": ("sb3_slil.tasks.reacher:MultiTargetReacherEnv", {"n_targets": 2}, 50),
+        "Reacher4-v0": ("sb3_slil.tasks.reacher:MultiTargetReacherEnv", {"n_targets": 4}, 50),
+        "HalfCheetah2-v0": ("sb3_slil.tasks.half_cheetah:TwoDirectionHalfCheetahEnv", {}, 1000),
+    }
+    for name, (entry_point, kwargs, horizon) in new.items():
+        if f"{NAMESPACE}/{name}" in registry:
+            continue
+        register(
+            id=f"{NAMESPACE}/{name}", entry_point=entry_point, kwargs=kwargs, max_episode_steps=horizon,
+        )
