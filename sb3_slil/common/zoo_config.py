@@ -22,7 +22,7 @@ def _eval_node(node: ast.AST, where: str) -> Any:
         items = [_eval_node(n, where) for n in node.elts]
         return items if isinstance(node, ast.List) else tuple(items)
     if isinstance(node, ast.Dict):
-        return {_eval_node(k, where): _eval_node(v, where) for k, v in zip(node.keys, node.values)}
+        return {_eval_node(k, where): _eval_node(v, where) for k, v in zip(node.keys, node.values, strict=False)}
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
         return -_eval_node(node.operand, where)
     if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:

@@ -34,6 +34,7 @@ def _parser() -> argparse.ArgumentParser:
     stats.add_argument("--env", required=True)
     stats.add_argument("--n-episodes", type=int, default=50)
     stats.add_argument("--seed", type=int, default=1000)
+    stats.add_argument("--save", action="store_true", help="write it as the bundled measurement")
     return parser
 
 
@@ -57,9 +58,12 @@ def main(argv=None) -> int:
         else:
             import json
 
-            from sb3_slil.experts.evaluation import measure_stats
+            from sb3_slil.experts.evaluation import measure_stats, save_stats
 
-            print(json.dumps(measure_stats(args.env, args.n_episodes, args.seed), indent=2))
+            result = measure_stats(args.env, args.n_episodes, args.seed)
+            if args.save:
+                save_stats(result)
+            print(json.dumps(result, indent=2))
     except (SLILInputError, KeyError) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"error: {message}", file=sys.stderr)

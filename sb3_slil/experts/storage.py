@@ -79,11 +79,16 @@ def load_expert(env_id_or_path: Union[str, Path], seed: int = 0, device: str = "
     from stable_baselines3 import PPO, SAC
 
     algos = {"trpo": TRPO, "ppo": PPO, "sac": SAC}
-    candidate = Path(env_id_or_path)
-    directory = candidate if (candidate / MANIFEST).is_file() else expert_dir(str(env_id_or_path))
+    as_folder = isinstance(env_id_or_path, Path) or Path(env_id_or_path).is_dir()
+    directory = Path(env_id_or_path) if as_folder else expert_dir(env_id_or_path)
     manifest_path = directory / MANIFEST
     if not manifest_path.is_file():
-        raise SLILInputError(f"no expert for {env_id_or_path!r}: {manifest_path} does not exist "
+        if as_folder:
+            raise SLILInputError(f"{directory}: no expert here ({MANIFEST} is missing)")
+        from sb3_slil.tasks import get_task
+
+        get_task(env_id_or_path)
+        raise SLILInputError(f"no bundled expert for {env_id_or_path}: {manifest_path} does not exist "
                              f"(train one with `python -m sb3_slil.experts train --env {env_id_or_path}`)")
     try:
         manifest = json.loads(manifest_path.read_text())

@@ -1,0 +1,95 @@
+"""Expert and random-policy returns on a task's mode-agnostic reward: the two ends of the paper's scaled return.
+
+``measure_stats`` plays fresh episodes; ``expert_stats`` returns the bundled measurement (or measures once and
+caches when nothing is bundled).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Dict, Optional
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_slil.common.atomic import write_text_atomic
+from sb3_slil.common.paths import DATA_DIR, cache_dir, slug
+from sb3_slil.tasks import get_task
+
+
+class RandomPolicy:
+    """Uniform random actions with SB3's ``predict`` signature, seeded."""
+
+    def __init__(self, action_space: gym.Space, seed: int):
+        self.action_space = action_space
+        self.action_space.seed(seed)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        return np.stack([self.action_space.sample() for _ in range(len(observation))]), None
+
+
+def play(policy, env_id: str, n_episodes: int, seed: int, deterministic: bool = True) -> Dict[str, Any]:
+    """Return mean/std, episode lengths and mode frequencies of ``policy`` over ``n_episodes`` in ``env_id``."""
+    task = get_task(env_id)
+    venv = DummyVecEnv([lambda: gym.make(env_id)])
+    venv.seed(seed)
+    final_modes = []
+
+    def on_step(local_vars, _globals):
+        if local_vars["done"]:
+            final_modes.append(int(local_vars["info"].get("mode", -1)))
+
+    returns, lengths = evaluate_policy(policy, venv, n_eval_episodes=n_episodes, deterministic=deterministic,
+                                       return_episode_rewards=True, callback=on_step, warn=False)
+    venv.close()
+    result: Dict[str, Any] = {
+        "mean": float(np.mean(returns)), "std": float(np.std(returns)), "episodes": len(returns),
+        "mean_length": float(np.mean(lengths)), "seed": seed,
+    }
+    if task.multimodal:
+        counts = np.bincount(np.asarray(final_modes)[np.asarray(final_modes) >= 0], minlength=len(task.modes))
+        result["mode_frequencies"] = (counts / max(counts.sum(), 1)).round(4).tolist()
+    return result
+
+
+def measure_stats(env_id: str, n_episodes: int = 50, seed: int = 1000, expert=None) -> Dict[str, Any]:
+    """Expert (deterministic, as it records demonstrations) and uniform-random returns over fresh episodes."""
+    from sb3_slil.experts.storage import load_expert
+
+    get_task(env_id)
+    expert = expert if expert is not None else load_expert(env_id, seed=seed)
+    env = gym.make(env_id)
+    random_policy = RandomPolicy(env.action_space, seed)
+    env.close()
+    return {
+        "env_id": env_id,
+        "expert": play(expert, env_id, n_episodes, seed, deterministic=True),
+        "random": play(random_policy, env_id, n_episodes, seed + 1, deterministic=False),
+    }
+
+
+def stats_path(env_id: str):
+    return DATA_DIR / "stats" / f"{slug(env_id)}.json"
+
+
+def save_stats(stats: Dict[str, Any], path=None) -> None:
+    write_text_atomic(path or stats_path(stats["env_id"]), json.dumps(stats, indent=2) + "\n")
+
+
+def expert_stats(env_id: str, n_episodes: Optional[int] = None) -> Dict[str, Any]:
+    """``{"expert": {mean, std, episodes, ...}, "random": {...}}`` on the mode-agnostic reward.
+
+    The bundled measurement (50 episodes, written by ``python -m sb3_slil.experts stats --save``) when there is
+    one; otherwise measured now (``n_episodes``, default 50) and cached.
+    """
+    get_task(env_id)
+    for path in (stats_path(env_id), cache_dir() / "stats" / f"{slug(env_id)}.json"):
+        if path.is_file():
+            stats = json.loads(path.read_text())
+            if n_episodes is None or stats["expert"]["episodes"] == n_episodes:
+                return stats
+    stats = measure_stats(env_id, n_episodes or 50)
+    save_stats(stats, cache_dir() / "stats" / f"{slug(env_id)}.json")
+    return stats

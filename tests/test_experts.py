@@ -1,0 +1,148 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+
+from sb3_slil.common.atomic import atomic_path
+from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.zoo_config import parse_policy_kwargs, read_zoo_entry, zoo_hyperparams_file
+from sb3_slil.experts import Expert, load_expert
+from sb3_slil.experts.policy import ExpertComponent, ObservationNormalizer
+from sb3_slil.experts.training import ModeRun, train_expert, trpo_config
+from sb3_slil.tasks import get_task
+
+
+def test_zoo_policy_kwargs_are_parsed_without_eval():
+    import torch.nn as nn
+
+    parsed = parse_policy_kwargs("dict(log_std_init=-1, ortho_init=False, activation_fn=nn.ReLU, "
+                                 "net_arch=dict(pi=[256, 256], vf=[256, 256]))")
+    assert parsed == {"log_std_init": -1, "ortho_init": False, "activation_fn": nn.ReLU,
+                      "net_arch": {"pi": [256, 256], "vf": [256, 256]}}
+    with pytest.raises(SLILInputError, match="unsupported expression"):
+        parse_policy_kwargs("dict(x=__import__('os').system('true'))")
+
+
+def test_trpo_config_follows_rl_zoo():
+    kwargs, n_envs, normalize, steps = trpo_config(get_task("Hopper-v4"))
+    zoo = read_zoo_entry(zoo_hyperparams_file("trpo"), "Hopper-v4")
+    assert steps == int(zoo["n_timesteps"]) and n_envs == zoo["n_envs"] and normalize == {}
+    assert kwargs["cg_damping"] == zoo["cg_damping"] and kwargs["n_steps"] == zoo["n_steps"]
+    assert "n_timesteps" not in kwargs and "normalize" not in kwargs
+
+
+def _cli(*args, **kwargs):
+    return subprocess.Popen([sys.executable, "-m", "sb3_slil.experts", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, **kwargs)
+
+
+def test_killed_training_resumes_from_last_checkpoint(tmp_path):
+    run_dir, out = tmp_path / "run", tmp_path / "expert"
+    args = ["train", "--env", "CartPole-v1", "--run-dir", str(run_dir), "--out", str(out),
+            "--checkpoint-every", "1024", "--no-progress"]
+    proc = _cli(*args, "--timesteps", "1000000")
+    pointer = run_dir / "mode0" / "latest"
+    deadline = time.time() + 120
+    while not pointer.exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    run = ModeRun(run_dir / "mode0")
+    assert run.latest is not None and not run.done, "the kill should leave a checkpoint and no done marker"
+    done_steps = int(run.latest.name.split("-")[1])
+    assert done_steps >= 1024
+    assert not (out / "expert.json").exists()
+
+    budget = done_steps + 1024
+    resumed = _cli(*args, "--timesteps", str(budget))
+    log, _ = resumed.communicate(timeout=120)
+    assert resumed.returncode == 0, log
+    assert f"resuming CartPole-v1 mode 0 from {run.latest}" in log or "resuming CartPole-v1 mode 0" in log
+    assert json.loads((run.directory / "done.json").read_text())["num_timesteps"] == budget
+    expert = load_expert(out)
+    assert expert.model.num_timesteps == budget
+
+
+def test_finished_run_is_not_trained_again(tmp_path, monkeypatch):
+    from sb3_contrib import TRPO
+
+    first = train_expert("CartPole-v1", tmp_path / "e", tmp_path / "r", n_timesteps=1024, progress_bar=False)
+    saved = (first / "mode0.zip").read_bytes()
+
+    def no_learning(*args, **kwargs):
+        raise AssertionError("a finished run was trained again")
+
+    monkeypatch.setattr(TRPO, "learn", no_learning)
+    train_expert("CartPole-v1", tmp_path / "e", tmp_path / "r", n_timesteps=1024, progress_bar=False)
+    assert (first / "mode0.zip").read_bytes() == saved
+
+
+def _tiny_model(env_id, seed):
+    env = gym.make(env_id)
+    return PPO("MlpPolicy", env, n_steps=64, batch_size=64, seed=seed, policy_kwargs={"net_arch": [8]})
+
+
+def test_mixture_draws_a_mode_per_episode_and_keeps_it():
+    models = [_tiny_model("sb3_slil/Reacher2-v0", s) for s in (0, 1)]
+    expert = Expert([ExpertComponent(m) for m in models], [0.5, 0.5], seed=0)
+    obs = np.zeros((64, 8), dtype=np.float32)
+    starts = np.ones(64, dtype=bool)
+    actions, modes = expert.predict(obs, None, starts, deterministic=True)
+    assert set(modes) == {0, 1} and actions.shape == (64, 2)
+    for k in (0, 1):
+        own, _ = models[k].predict(obs[modes == k], deterministic=True)
+        np.testing.assert_allclose(actions[modes == k], own)
+    _, kept = expert.predict(obs, modes, np.zeros(64, dtype=bool), deterministic=True)
+    np.testing.assert_array_equal(kept, modes)
+
+
+def test_mixture_mode_frequencies_follow_probabilities():
+    models = [_tiny_model("sb3_slil/Reacher4-v0", s) for s in range(2)]
+    expert = Expert([ExpertComponent(m) for m in models], [0.8, 0.2], seed=1)
+    _, modes = expert.predict(np.zeros((4000, 8), dtype=np.float32), None, np.ones(4000, bool))
+    assert abs((modes == 0).mean() - 0.8) < 0.03
+
+
+def test_normalizer_matches_vecnormalize_formula():
+    norm = ObservationNormalizer(np.array([1.0, -1.0]), np.array([4.0, 0.25]), clip=10.0, epsilon=1e-8)
+    np.testing.assert_allclose(norm(np.array([[3.0, 0.0]])), [[1.0, 2.0]], rtol=1e-6)
+
+
+def test_bad_expert_folder_is_one_clear_line(tmp_path):
+    with pytest.raises(SLILInputError, match="no expert here"):
+        load_expert(tmp_path)
+    (tmp_path / "expert.json").write_text("{not json")
+    with pytest.raises(SLILInputError, match="malformed expert manifest"):
+        load_expert(tmp_path)
+
+
+def test_cli_bad_env_id_prints_one_line_and_fails():
+    proc = _cli("train", "--env", "Walker3d-v9", "--no-progress")
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 2
+    assert out.strip().splitlines() == [out.strip()] and out.startswith("error: unknown task 'Walker3d-v9'")
+
+
+def test_atomic_write_keeps_the_old_file_when_interrupted(tmp_path):
+    target = tmp_path / "data.npz"
+    target.write_bytes(b"good")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_path(target, suffix=".npz") as tmp:
+            tmp.write_bytes(b"half")
+            raise KeyboardInterrupt
+    assert target.read_bytes() == b"good"
+    assert [p.name for p in tmp_path.iterdir()] == ["data.npz"]
+
+
+def test_cli_help():
+    out = subprocess.run([sys.executable, "-m", "sb3_slil.experts", "--help"], capture_output=True, text=True,
+                         env={**os.environ}, check=True).stdout
+    assert "train" in out and "record" in out and "stats" in out
