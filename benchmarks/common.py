@@ -1,0 +1,68 @@
+"""Helpers every benchmark script shares: resumable CSV rows and RESULTS.md sections stamped with their command."""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import os
+import platform
+import re
+import shlex
+import sys
+from pathlib import Path
+from typing import Dict, Iterable, List
+
+RESULTS_DIR = Path(__file__).resolve().parent / "results"
+RESULTS_MD = RESULTS_DIR / "RESULTS.md"
+
+
+def command_line() -> str:
+    """The command that is running, as someone would retype it from the repository root."""
+    script = Path(sys.argv[0]).resolve()
+    try:
+        script = script.relative_to(Path.cwd())
+    except ValueError:
+        pass
+    return " ".join(["python", shlex.quote(str(script)), *map(shlex.quote, sys.argv[1:])])
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    return f"{os.cpu_count()} CPU cores, {cpu}, Python {platform.python_version()}"
+
+
+def read_rows(path: Path) -> List[Dict[str, str]]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def append_row(path: Path, row: Dict[str, object]) -> None:
+    """Append one finished run; the header is written with the first row (a killed sweep loses no row)."""
+    new = not path.is_file()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(row))
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
+        handle.flush()
+        os.fsync(handle.fileno())
+
+
+def write_section(name: str, title: str, body_lines: Iterable[str]) -> None:
+    """Replace (or add) the section ``name`` of RESULTS.md, stamped with command, machine and date."""
+    from sb3_slil.common.atomic import write_text_atomic
+
+    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
+    stamp = [
+        f"_Made by `{command_line()}` on {dt.date.today().isoformat()} ({machine()})._",
+        "",
+    ]
+    section = "\n".join([start, f"## {title}", "", *stamp, *body_lines, end])
+    header = "# Results\n\nEach section says the command that made it.\n"
+    text = RESULTS_MD.read_text() if RESULTS_MD.is_file() else header
+    pattern = re.compile(re.escape(start) + ".*?" + re.escape(end), re.S)
+    text = pattern.sub(lambda _: section, text) if pattern.search(text) else text.rstrip() + "\n\n" + section
+    write_text_atomic(RESULTS_MD, text.rstrip() + "\n")

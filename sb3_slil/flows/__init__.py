@@ -1,0 +1,15 @@
+"""Stage 1 of SLIL: the expert state density (DCNF) and its CNF and SoftFlow baselines.
+
+``DCNF(dim).fit(states)``, ``.log_prob``, ``.sample``, ``.encode``, ``.save`` / ``DCNF.load``;
+``load_pretrained(env_id)`` for the bundled flow of a task; command line ``python -m sb3_slil.flows --help``.
+"""
+
+from sb3_slil.flows.cnf import SolverConfig
+from sb3_slil.flows.dcnf import DCNF
+from sb3_slil.flows.noise import VARIANTS, dcnf_sigma
+from sb3_slil.flows.odefunc import NFELimitExceeded
+from sb3_slil.flows.pretrained import load_pretrained, pretrained_path
+from sb3_slil.flows.serialization import FlowFileError
+
+__all__ = ["DCNF", "SolverConfig", "VARIANTS", "dcnf_sigma", "NFELimitExceeded", "load_pretrained",
+           "pretrained_path", "FlowFileError"]

@@ -1,0 +1,229 @@
+"""DCNF: the expert state density log P_E(s) of SLIL's first stage (paper §4.2, Alg. 1).
+
+A continuous normalizing flow on standardized states, trained by maximum likelihood on perturbed states
+s + ε, ε ~ N(0, σ_i² I), with σ_i falling linearly over the L iterations (``variant="dcnf"``).  The same class
+trains the two baselines of the paper's density experiments: ``"cnf"`` (FFJORD, no noise) and ``"softflow"``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any, Dict, List, Optional, Sequence, Union
+
+import numpy as np
+import torch
+from stable_baselines3.common.logger import Logger, configure
+from stable_baselines3.common.utils import get_device
+from tqdm.auto import tqdm
+
+from sb3_slil.common.errors import SLILInputError
+from sb3_slil.flows.cnf import CNF, SolverConfig, standard_normal_log_prob
+from sb3_slil.flows.noise import NoiseSchedule
+from sb3_slil.flows.odefunc import ODEFunction, ODENet
+
+ArrayLike = Union[np.ndarray, torch.Tensor]
+
+
+class DCNF:
+    """Denoising continuous normalizing flow over states of dimension ``dim``.
+
+    :param dim: state dimension.
+    :param variant: ``"dcnf"`` (linear noise schedule, the paper's), ``"cnf"`` (no noise) or ``"softflow"``.
+    :param hidden_dims: hidden widths of the concat-squash ODE network.
+    :param sigma_start: σ_1, the first noise level, in standardized units (SoftFlow: the largest σ drawn).
+    :param solver: how ``log_prob`` and training solve the ODE (fixed-grid ``rk4`` with 8 steps by default).
+    :param train_divergence: ``"exact"`` or ``"hutchinson"`` (its noise fixed for each solve) during training;
+        inference always uses the exact trace.
+    :param device: SB3's device argument (``"auto"`` picks CUDA when present).
+    :param seed: seeds weights, batches and noise: seeded training is deterministic on CPU.
+    """
+
+    def __init__(self, dim: int, variant: str = "dcnf", hidden_dims: Sequence[int] = (256,),
+                 sigma_start: float = 0.5, solver: Optional[SolverConfig] = None,
+                 train_divergence: str = "exact", device: Union[str, torch.device] = "auto", seed: int = 0):
+        if dim < 1:
+            raise ValueError(f"dim must be >= 1, got {dim}")
+        self.dim, self.variant, self.hidden_dims = int(dim), variant, tuple(int(h) for h in hidden_dims)
+        self.sigma_start = float(sigma_start)
+        NoiseSchedule(variant, self.sigma_start, 1)  # validates variant and sigma
+        self.solver = solver or SolverConfig()
+        self.train_divergence = train_divergence
+        self.device = get_device(device)
+        self.seed = seed
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            net = ODENet(self.dim, self.hidden_dims, context_dim=2 if variant == "softflow" else 1)
+        self.func = ODEFunction(net, divergence="exact").to(self.device)
+        self.cnf = CNF(self.func)
+        self.mean = torch.zeros(self.dim, device=self.device)
+        self.std = torch.ones(self.dim, device=self.device)
+        self.history: List[Dict[str, float]] = []
+        self.training_summary: Dict[str, Any] = {}
+        self.last_nfe = 0
+
+    # ----------------------------------------------------------------------------------------------- inputs
+    def _as_tensor(self, states: ArrayLike, what: str = "states") -> torch.Tensor:
+        tensor = torch.as_tensor(states, dtype=torch.float32, device=self.device)
+        if tensor.ndim == 1:
+            tensor = tensor.unsqueeze(0)
+        if tensor.ndim != 2 or tensor.shape[1] != self.dim:
+            raise SLILInputError(f"{what} have shape {tuple(states.shape)}, this flow expects (n, {self.dim})")
+        return tensor
+
+    def _standardize(self, states: torch.Tensor) -> torch.Tensor:
+        return (states - self.mean) / self.std
+
+    # ----------------------------------------------------------------------------------------------- density
+    def _log_prob_standardized(self, x: torch.Tensor, solver: SolverConfig) -> torch.Tensor:
+        if self.variant == "softflow":
+            self.func.sigma = torch.zeros(x.shape[0], 1, device=x.device)
+        z, trace = self.cnf.integrate(x, solver)
+        self.last_nfe = self.func.nfe
+        return standard_normal_log_prob(z) + trace
+
+    def log_prob(self, states: ArrayLike, batch_size: int = 8192, solver: Optional[SolverConfig] = None):
+        """log P_E(s) for a batch of states (numpy in → numpy out, torch in → torch out).
+
+        Never NaN: a state whose solve is not finite gets ``-inf``.
+        """
+        tensor = self._as_tensor(states)
+        solver = solver or self.solver
+        self.func.divergence = "exact"
+        self.func.eval()
+        out = []
+        with torch.no_grad():
+            for chunk in torch.split(tensor, batch_size):
+                value = self._log_prob_standardized(self._standardize(chunk), solver) - self._log_std_sum
+                out.append(torch.where(torch.isfinite(value), value, torch.full_like(value, -math.inf)))
+        result = torch.cat(out) if out else torch.zeros(0, device=self.device)
+        return result if isinstance(states, torch.Tensor) else result.cpu().numpy()
+
+    @property
+    def _log_std_sum(self) -> torch.Tensor:
+        return torch.log(self.std).sum()
+
+    def encode(self, states: ArrayLike, batch_size: int = 8192):
+        """The latents z(1) of the states (what the latent EMD compares with N(0, I))."""
+        tensor = self._as_tensor(states)
+        self.func.eval()
+        out = []
+        with torch.no_grad():
+            for chunk in torch.split(tensor, batch_size):
+                if self.variant == "softflow":
+                    self.func.sigma = torch.zeros(chunk.shape[0], 1, device=self.device)
+                z, _ = self.cnf.integrate(self._standardize(chunk), self.solver, with_trace=False)
+                out.append(z)
+        result = torch.cat(out)
+        return result if isinstance(states, torch.Tensor) else result.cpu().numpy()
+
+    def sample(self, n: int, seed: Optional[int] = None) -> np.ndarray:
+        """``n`` states drawn from the flow (latent N(0, I) solved back to t = 0)."""
+        generator = torch.Generator().manual_seed(self.seed if seed is None else seed)
+        z = torch.randn(n, self.dim, generator=generator).to(self.device)
+        self.func.eval()
+        with torch.no_grad():
+            if self.variant == "softflow":
+                self.func.sigma = torch.zeros(n, 1, device=self.device)
+            x, _ = self.cnf.integrate(z, self.solver, reverse=True, with_trace=False)
+        return (x * self.std + self.mean).cpu().numpy()
+
+    # ----------------------------------------------------------------------------------------------- training
+    def fit(self, states: ArrayLike, n_iterations: int = 2000, batch_size: int = 512, learning_rate: float = 1e-3,
+            validation_states: Optional[ArrayLike] = None, validation_fraction: float = 0.1,
+            eval_every: int = 100, patience: Optional[int] = 10, progress_bar: bool = True,
+            logger: Optional[Logger] = None) -> "DCNF":
+        """Train on expert states (paper Alg. 1); keeps the weights with the best held-out log-likelihood.
+
+        :param states: (n, dim) expert states.
+        :param validation_states: held-out states; default: a ``validation_fraction`` split of ``states``.
+        :param eval_every: iterations between held-out evaluations (and early-stopping checks).
+        :param patience: stop after this many evaluations without improvement (``None``: never stop early).
+        :param logger: an SB3 ``Logger``; logs ``flow/loss``, ``flow/sigma``, ``flow/nfe``, ``flow/val_log_prob``.
+        """
+        data = self._as_tensor(states, "training states").cpu()
+        if not torch.isfinite(data).all():
+            raise SLILInputError("training states hold NaN or inf")
+        generator = torch.Generator().manual_seed(self.seed)
+        if validation_states is None:
+            order = torch.randperm(len(data), generator=generator)
+            n_val = max(1, int(round(validation_fraction * len(data)))) if len(data) > 1 else 0
+            validation, data = data[order[:n_val]], data[order[n_val:]]
+        else:
+            validation = self._as_tensor(validation_states, "validation states").cpu()
+        mean = data.double().mean(0)
+        std = data.double().std(0) if len(data) > 1 else torch.ones(self.dim, dtype=torch.float64)
+        std = torch.where(std > 1e-6, std, torch.ones_like(std))  # constant features: leave unscaled
+        self.mean, self.std = mean.float().to(self.device), std.float().to(self.device)
+        train_x = self._standardize(data.to(self.device))
+        schedule = NoiseSchedule(self.variant, self.sigma_start, n_iterations)
+        logger = logger or configure(None, [])
+        optimizer = torch.optim.Adam(self.func.parameters(), lr=learning_rate)
+        best_state, best_val, bad_evals = copy.deepcopy(self.func.state_dict()), -math.inf, 0
+        bar = tqdm(range(1, n_iterations + 1), desc=f"fit {self.variant}", disable=not progress_bar)
+        iteration = 0
+        for iteration in bar:
+            self.func.train()
+            self.func.divergence = self.train_divergence
+            index = torch.randint(len(train_x), (min(batch_size, len(train_x)),), generator=generator)
+            x = train_x[index.to(self.device)]
+            sigma = schedule.sigma(iteration, len(x), generator, self.device)
+            noise = torch.randn(x.shape, generator=generator).to(self.device)
+            x_noisy = x + sigma * noise  # Alg. 1, line 4
+            if self.variant == "softflow":
+                self.func.sigma = sigma
+            if self.train_divergence == "hutchinson":
+                self.func.probe = torch.randn(x.shape, generator=generator).to(self.device)
+            z, trace = self.cnf.integrate(x_noisy, self.solver)
+            loss = -(standard_normal_log_prob(z) + trace).mean()  # Alg. 1, line 5 (ascent on log P)
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"flow training diverged at iteration {iteration} (loss {loss.item()})")
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            record = {"iteration": iteration, "loss": loss.item(), "sigma": float(sigma.mean()),
+                      "nfe": self.func.nfe}
+            if len(validation) and (iteration % eval_every == 0 or iteration == n_iterations):
+                val = float(self.log_prob(validation).mean())
+                record["val_log_prob"] = val
+                if val > best_val:
+                    best_val, bad_evals = val, 0
+                    best_state = copy.deepcopy(self.func.state_dict())
+                else:
+                    bad_evals += 1
+                bar.set_postfix(loss=f"{record['loss']:.3f}", val=f"{val:.3f}", sigma=f"{record['sigma']:.3f}")
+            for key, value in record.items():
+                if key != "iteration":
+                    logger.record(f"flow/{key}", value)
+            if "val_log_prob" in record:
+                logger.dump(iteration)
+            self.history.append(record)
+            if patience is not None and bad_evals >= patience:
+                break
+        bar.close()
+        if len(validation):
+            self.func.load_state_dict(best_state)
+        self.training_summary = {
+            "n_states": int(len(data)), "n_validation": int(len(validation)), "iterations": iteration,
+            "n_iterations": n_iterations, "batch_size": batch_size, "learning_rate": learning_rate,
+            "best_val_log_prob": best_val if len(validation) else None, "seed": self.seed,
+        }
+        return self
+
+    # ----------------------------------------------------------------------------------------------- files
+    def save(self, path) -> None:
+        """Write the flow as a zip of JSON metadata and safetensors weights (atomically)."""
+        from sb3_slil.flows.serialization import save_flow
+
+        save_flow(self, path)
+
+    @classmethod
+    def load(cls, path, device: Union[str, torch.device] = "auto") -> "DCNF":
+        """Read a flow zip; refuses pickles, unknown members, bad checksums and shapes before using any of it."""
+        from sb3_slil.flows.serialization import load_flow
+
+        return load_flow(path, device)
+
+    def __repr__(self) -> str:
+        return (f"DCNF(dim={self.dim}, variant={self.variant!r}, hidden_dims={self.hidden_dims}, "
+                f"solver={self.solver.method}x{self.solver.n_steps}, device={self.device})")

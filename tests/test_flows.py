@@ -1,0 +1,299 @@
+import json
+import math
+import pickle
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+import torch
+
+from sb3_slil.flows import DCNF, FlowFileError, SolverConfig, dcnf_sigma
+from sb3_slil.flows.cnf import CNF
+from sb3_slil.flows.noise import NoiseSchedule
+from sb3_slil.flows.odefunc import (
+    ODEFunction,
+    ODENet,
+    autograd_divergence,
+    exact_divergence,
+    hutchinson_divergence,
+)
+from sb3_slil.flows.serialization import METADATA, WEIGHTS
+
+
+def _ring(n=600, seed=0):
+    rng = np.random.default_rng(seed)
+    theta = rng.uniform(0, 2 * np.pi, n)
+    return np.stack([np.cos(theta), np.sin(theta), 0.1 * rng.normal(size=n)], 1).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def trained():
+    return DCNF(3, hidden_dims=(16,), seed=0, device="cpu").fit(_ring(), n_iterations=30, batch_size=128,
+                                                                 eval_every=10, progress_bar=False)
+
+
+@pytest.mark.parametrize("hidden", [(8,), (8, 8), (6, 5, 4)])
+def test_exact_divergence_equals_autograd_trace(hidden):
+    torch.manual_seed(0)
+    func = ODEFunction(ODENet(4, hidden, context_dim=2)).double()
+    z = torch.randn(9, 4, dtype=torch.float64)
+    context = torch.rand(9, 2, dtype=torch.float64)
+    f_exact, tr_exact = exact_divergence(func, z, context)
+    f_ref, tr_ref = autograd_divergence(func, z, context)
+    torch.testing.assert_close(f_exact, f_ref)
+    torch.testing.assert_close(tr_exact, tr_ref)
+
+
+def test_hutchinson_agrees_with_exact_on_average():
+    torch.manual_seed(0)
+    func = ODEFunction(ODENet(5, (16,))).double()
+    z = torch.randn(4, 5, dtype=torch.float64).repeat(20000, 1)
+    context = torch.full((len(z), 1), 0.3, dtype=torch.float64)
+    func.new_probe(z)
+    _, tr_h = hutchinson_divergence(func, z, context)
+    _, tr_e = exact_divergence(func, z, context)
+    estimate = tr_h.view(20000, 4).mean(0)
+    spread = tr_h.view(20000, 4).std(0) / math.sqrt(20000)
+    assert torch.all((estimate - tr_e[:4]).abs() < 4 * spread + 1e-6)
+
+
+def test_zero_dynamics_give_the_base_gaussian():
+    flow = DCNF(3, hidden_dims=(8,), device="cpu")
+    for p in flow.func.parameters():
+        torch.nn.init.zeros_(p)
+    x = np.random.default_rng(0).normal(size=(10, 3)).astype(np.float32)
+    expected = -0.5 * (x**2).sum(1) - 1.5 * np.log(2 * np.pi)
+    np.testing.assert_allclose(flow.log_prob(x), expected, rtol=1e-5)
+    np.testing.assert_allclose(flow.encode(x), x, atol=1e-6)
+
+
+def test_log_prob_is_a_density_in_one_dimension(trained):
+    """exp(log_prob) of a 1-D flow integrates to one (change of variables done right, standardization included)."""
+    data = np.random.default_rng(1).normal(3.0, 2.0, size=(400, 1)).astype(np.float32)
+    flow = DCNF(1, hidden_dims=(8,), seed=1, device="cpu").fit(data, n_iterations=20, batch_size=64,
+                                                               progress_bar=False)
+    grid = np.linspace(-12, 18, 4001, dtype=np.float32)[:, None]
+    density = np.exp(flow.log_prob(grid))
+    assert abs(np.trapezoid(density, grid[:, 0]) - 1.0) < 1e-2
+
+
+def test_shapes_and_types(trained):
+    x = _ring(5)
+    out = trained.log_prob(x)
+    assert isinstance(out, np.ndarray) and out.shape == (5,)
+    out_t = trained.log_prob(torch.as_tensor(x))
+    assert isinstance(out_t, torch.Tensor) and out_t.shape == (5,)
+    assert trained.sample(7).shape == (7, 3)
+    assert trained.encode(x).shape == (5, 3)
+    assert trained.log_prob(x[0]).shape == (1,)
+    with pytest.raises(ValueError, match=r"shape \(5, 4\), this flow expects \(n, 3\)"):
+        trained.log_prob(np.zeros((5, 4)))
+
+
+def test_gradients_reach_every_parameter():
+    for variant, divergence in [("dcnf", "exact"), ("softflow", "exact"), ("cnf", "hutchinson")]:
+        flow = DCNF(3, variant=variant, hidden_dims=(8, 8), train_divergence=divergence, device="cpu")
+        flow.func.train()
+        flow.func.divergence = divergence
+        x = torch.randn(16, 3)
+        flow.func.sigma = torch.rand(16, 1)
+        flow.func.new_probe(x)
+        z, trace = flow.cnf.integrate(x, flow.solver)
+        (-(trace - 0.5 * (z**2).sum(1)).mean()).backward()
+        for name, p in flow.func.named_parameters():
+            assert p.grad is not None and p.grad.abs().sum() > 0, f"{variant}: no gradient for {name}"
+
+
+def test_sigma_schedule_follows_algorithm_1():
+    L, sigma1 = 10, 0.5
+    sigmas = [dcnf_sigma(i, sigma1, L) for i in range(1, L + 1)]
+    np.testing.assert_allclose(sigmas, sigma1 - sigma1 / L * np.arange(L))
+    assert sigmas[0] == sigma1 and sigmas[-1] == pytest.approx(sigma1 / L)
+    schedule = NoiseSchedule("dcnf", sigma1, L)
+    assert torch.all(schedule.sigma(3, 4) == sigmas[2])
+    assert torch.all(NoiseSchedule("cnf", sigma1, L).sigma(1, 4) == 0)
+    soft = NoiseSchedule("softflow", sigma1, L).sigma(1, 1000, torch.Generator().manual_seed(0))
+    assert soft.min() >= 0 and soft.max() <= sigma1 and soft.std() > 0.1
+
+
+def test_training_logs_the_sigma_it_used():
+    flow = DCNF(3, hidden_dims=(8,), sigma_start=0.4, device="cpu")
+    flow.fit(_ring(200), n_iterations=8, batch_size=32, progress_bar=False, eval_every=4)
+    np.testing.assert_allclose([h["sigma"] for h in flow.history], [dcnf_sigma(i, 0.4, 8) for i in range(1, 9)],
+                               rtol=1e-6)
+    assert all(h["nfe"] == 4 * flow.solver.n_steps for h in flow.history)
+    assert "val_log_prob" in flow.history[3]
+
+
+def test_fit_improves_held_out_likelihood():
+    data = _ring(800)
+    flow = DCNF(3, hidden_dims=(32,), seed=0, device="cpu")
+    before = flow.log_prob(data[:200]).mean()
+    flow.fit(data[200:], n_iterations=60, batch_size=128, progress_bar=False, eval_every=20)
+    assert flow.log_prob(data[:200]).mean() > before + 0.5
+
+
+def test_seeded_training_is_deterministic():
+    a = DCNF(3, hidden_dims=(8,), seed=3, device="cpu").fit(_ring(200), n_iterations=5, batch_size=32,
+                                                            progress_bar=False)
+    b = DCNF(3, hidden_dims=(8,), seed=3, device="cpu").fit(_ring(200), n_iterations=5, batch_size=32,
+                                                            progress_bar=False)
+    x = _ring(20, seed=5)
+    assert np.array_equal(a.log_prob(x), b.log_prob(x))
+
+
+def test_save_load_is_bitwise(trained, tmp_path):
+    path = tmp_path / "flow.zip"
+    trained.save(path)
+    loaded = DCNF.load(path, device="cpu")
+    x = _ring(50, seed=2)
+    assert np.array_equal(trained.log_prob(x), loaded.log_prob(x))
+    assert loaded.variant == trained.variant and loaded.hidden_dims == trained.hidden_dims
+    with zipfile.ZipFile(path) as archive:
+        assert sorted(archive.namelist()) == sorted([METADATA, WEIGHTS])
+        meta = json.loads(archive.read(METADATA))
+    assert meta["format_version"] == 1 and "torch" in meta["library_versions"]
+    assert meta["training"]["iterations"] == 30
+
+
+def _members(path):
+    with zipfile.ZipFile(path) as archive:
+        return {name: archive.read(name) for name in archive.namelist()}
+
+
+def _write(path, members):
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+
+
+def test_refuses_pickle_payload(trained, tmp_path):
+    path = tmp_path / "flow.zip"
+    trained.save(path)
+    members = _members(path)
+    members["data.pkl"] = pickle.dumps({"boom": 1})
+    _write(path, members)
+    with pytest.raises(FlowFileError, match="unexpected member 'data.pkl'"):
+        DCNF.load(path)
+    members.pop("data.pkl")
+    buffer = tmp_path / "weights.pt"
+    torch.save(trained.func.net.state_dict(), buffer)  # a torch (pickle) file in place of safetensors
+    members[WEIGHTS] = buffer.read_bytes()
+    meta = json.loads(members[METADATA])
+    import hashlib
+
+    meta["checksums"][WEIGHTS] = hashlib.sha256(members[WEIGHTS]).hexdigest()
+    members[METADATA] = json.dumps(meta)
+    _write(path, members)
+    with pytest.raises(FlowFileError, match="is not a safetensors file"):
+        DCNF.load(path)
+
+
+def test_refuses_bad_checksum(trained, tmp_path):
+    path = tmp_path / "flow.zip"
+    trained.save(path)
+    members = _members(path)
+    weights = bytearray(members[WEIGHTS])
+    weights[-1] ^= 1
+    members[WEIGHTS] = bytes(weights)
+    _write(path, members)
+    with pytest.raises(FlowFileError, match="checksum"):
+        DCNF.load(path)
+
+
+def test_refuses_truncated_zip(trained, tmp_path):
+    path = tmp_path / "flow.zip"
+    trained.save(path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(FlowFileError, match="not a readable flow zip"):
+        DCNF.load(path)
+
+
+def test_refuses_oversized_member(trained, tmp_path, monkeypatch):
+    import sb3_slil.flows.serialization as serialization
+
+    path = tmp_path / "flow.zip"
+    trained.save(path)
+    monkeypatch.setattr(serialization, "MAX_WEIGHTS_BYTES", 100)
+    with pytest.raises(FlowFileError, match="over the 100-byte limit"):
+        DCNF.load(path)
+
+
+def test_refuses_shape_that_does_not_fit(trained, tmp_path):
+    path = tmp_path / "flow.zip"
+    trained.save(path)
+    members = _members(path)
+    meta = json.loads(members[METADATA])
+    meta["architecture"]["hidden_dims"] = [17]
+    members[METADATA] = json.dumps(meta)
+    _write(path, members)
+    with pytest.raises(FlowFileError, match=r"has shape .* needs"):
+        DCNF.load(path)
+
+
+def test_refuses_future_version_and_missing_file(trained, tmp_path):
+    with pytest.raises(FlowFileError, match="no such flow file"):
+        DCNF.load(tmp_path / "none.zip")
+    path = tmp_path / "flow.zip"
+    trained.save(path)
+    members = _members(path)
+    meta = json.loads(members[METADATA])
+    meta["format_version"] = 99
+    members[METADATA] = json.dumps(meta)
+    _write(path, members)
+    with pytest.raises(FlowFileError, match="format_version 99"):
+        DCNF.load(path)
+
+
+def test_save_is_atomic(trained, tmp_path, monkeypatch):
+    path = tmp_path / "flow.zip"
+    trained.save(path)
+    before = path.read_bytes()
+
+    def crash(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(zipfile.ZipFile, "writestr", crash)
+    with pytest.raises(KeyboardInterrupt):
+        trained.save(path)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["flow.zip"]
+
+
+def test_step_bound_and_finite_results_hold_under_python_optimize(tmp_path):
+    code = (
+        "import numpy as np, torch\n"
+        "from sb3_slil.flows import DCNF, SolverConfig, NFELimitExceeded\n"
+        "f = DCNF(2, hidden_dims=(8,), device='cpu')\n"
+        "out = f.log_prob(np.array([[1e30, -1e30], [np.inf, 0.0], [np.nan, 0.0]], dtype=np.float32))\n"
+        "assert not np.isnan(out).any()\n"
+        "print('finite-ok', out.tolist())\n"
+        "try:\n"
+        "    f.log_prob(np.ones((2, 2), np.float32), solver=SolverConfig('dopri5', rtol=1e-12, atol=1e-12,"
+        " max_nfe=5))\n"
+        "except NFELimitExceeded as e:\n"
+        "    print('bounded', e)\n"
+    )
+    out = subprocess.run([sys.executable, "-O", "-c", code], capture_output=True, text=True)
+    assert "finite-ok" in out.stdout, out.stderr
+    assert "bounded ODE solve exceeded 5 function evaluations" in out.stdout, out.stderr
+
+
+def test_reference_solver_agrees_with_fast_solver(trained):
+    x = _ring(64, seed=3)
+    fast = trained.log_prob(x)
+    reference = trained.log_prob(x, solver=SolverConfig("dopri5", rtol=1e-7, atol=1e-7))
+    assert np.abs(fast - reference).mean() < 0.05
+
+
+def test_cnf_integrate_round_trip():
+    torch.manual_seed(0)
+    cnf = CNF(ODEFunction(ODENet(3, (8,))))
+    x = torch.randn(5, 3)
+    solver = SolverConfig("rk4", n_steps=16)
+    z, _ = cnf.integrate(x, solver, with_trace=False)
+    back, _ = cnf.integrate(z, solver, reverse=True, with_trace=False)
+    torch.testing.assert_close(back, x, atol=1e-4, rtol=1e-4)
