@@ -1,0 +1,94 @@
+"""``python -m sb3_slil.flows``: train a flow on demonstrations, evaluate it on held-out states, show it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from sb3_slil.common.errors import SLILInputError
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m sb3_slil.flows", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    train = sub.add_parser("train", help="fit a flow to the bundled training demonstrations of a task")
+    train.add_argument("--env", required=True, help="task id, e.g. Walker2d-v4")
+    train.add_argument("--variant", choices=["dcnf", "cnf", "softflow"], default="dcnf")
+    train.add_argument("--n-trajectories", type=int, default=None, help="first N bundled trajectories (all)")
+    train.add_argument("--out", type=Path, required=True, help="flow zip to write")
+    train.add_argument("--iterations", type=int, default=2000, help="L, training iterations")
+    train.add_argument("--batch-size", type=int, default=512)
+    train.add_argument("--learning-rate", type=float, default=1e-3)
+    train.add_argument("--hidden", type=int, nargs="+", default=[256], help="hidden widths of the ODE network")
+    train.add_argument("--sigma-start", type=float, default=0.5, help="σ_1 in standardized units")
+    train.add_argument("--steps", type=int, default=8, help="RK4 steps per solve")
+    train.add_argument("--divergence", choices=["exact", "hutchinson"], default="exact")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--no-progress", action="store_true")
+
+    evaluate = sub.add_parser("evaluate", help="test log-likelihood and latent EMD on held-out expert states")
+    evaluate.add_argument("path", type=Path)
+    evaluate.add_argument("--env", required=True)
+    evaluate.add_argument("--n-test", type=int, default=50, help="held-out trajectories (regenerated, cached)")
+    evaluate.add_argument("--emd-points", type=int, default=2000)
+
+    info = sub.add_parser("info", help="print a flow zip's metadata")
+    info.add_argument("path", type=Path)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)  # two jobs share this machine's two cores
+    try:
+        if args.command == "train":
+            from sb3_slil.experts.demonstrations import load_demonstrations
+            from sb3_slil.flows.cnf import SolverConfig
+            from sb3_slil.flows.dcnf import DCNF
+            from sb3_slil.metrics import trajectory_states
+
+            states = trajectory_states(load_demonstrations(args.env, "train", args.n_trajectories),
+                                       include_last=True)
+            flow = DCNF(states.shape[1], variant=args.variant, hidden_dims=args.hidden,
+                        sigma_start=args.sigma_start, solver=SolverConfig("rk4", n_steps=args.steps),
+                        train_divergence=args.divergence, seed=args.seed)
+            flow.extra_metadata = {"env_id": args.env, "n_trajectories": args.n_trajectories}
+            flow.fit(states, n_iterations=args.iterations, batch_size=args.batch_size,
+                     learning_rate=args.learning_rate, progress_bar=not args.no_progress)
+            flow.save(args.out)
+            print(f"{flow} -> {args.out} (best held-out log-likelihood "
+                  f"{flow.training_summary['best_val_log_prob']:.3f})")
+        elif args.command == "evaluate":
+            from sb3_slil.experts.demonstrations import load_demonstrations
+            from sb3_slil.flows.dcnf import DCNF
+            from sb3_slil.metrics import latent_emd, test_log_likelihood, trajectory_states
+
+            flow = DCNF.load(args.path)
+            states = trajectory_states(load_demonstrations(args.env, "test", args.n_test), include_last=True)
+            if states.shape[1] != flow.dim:
+                raise SLILInputError(f"{args.path}: flow is for {flow.dim}-dimensional states, {args.env} has "
+                                     f"{states.shape[1]}")
+            print(json.dumps({"env_id": args.env, "test_trajectories": args.n_test, "test_states": len(states),
+                              "test_log_likelihood": test_log_likelihood(flow, states),
+                              "latent_emd": latent_emd(flow, states, args.emd_points),
+                              "emd_points": args.emd_points}, indent=2))
+        else:
+            from sb3_slil.flows.serialization import read_flow_file
+
+            metadata, tensors = read_flow_file(args.path)
+            metadata["n_parameters"] = int(sum(t.numel() for k, t in tensors.items() if k.startswith("net.")))
+            print(json.dumps(metadata, indent=2))
+    except (SLILInputError, KeyError) as exc:
+        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"error: {message}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""The paper's metrics (§5): scaled return, earth mover's distances, and test log-likelihood.
+
+EMDs are exact (POT's ``ot.emd2``) between uniform empirical distributions with Euclidean ground cost.  Exact
+EMD is cubic in the number of points, so each side is subsampled (seeded) to at most ``n_points`` states; the
+sample size used is part of every result.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+
+#: default number of points per side of an EMD (the exact solver's cost grows ~n³)
+EMD_POINTS = 2000
+
+
+def scaled_return(returns, expert_return: float, random_return: float):
+    """Returns rescaled so that the expert scores 1 and a uniform random policy 0 (paper Fig. 8, 10)."""
+    return (np.asarray(returns, dtype=np.float64) - random_return) / (expert_return - random_return)
+
+
+def _subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    points = np.asarray(points, dtype=np.float64).reshape(len(points), -1)
+    return points if len(points) <= n else points[rng.choice(len(points), n, replace=False)]
+
+
+def emd(a: np.ndarray, b: np.ndarray, n_points: int = EMD_POINTS, seed: int = 0) -> float:
+    """Exact earth mover's distance between two point clouds (rows are points), each subsampled to ``n_points``."""
+    import ot
+
+    rng = np.random.default_rng(seed)
+    a, b = _subsample(a, n_points, rng), _subsample(b, n_points, rng)
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"point clouds have dimensions {a.shape[1]} and {b.shape[1]}")
+    cost = ot.dist(a, b, metric="euclidean")
+    return float(ot.emd2(np.full(len(a), 1 / len(a)), np.full(len(b), 1 / len(b)), cost, numItermax=10_000_000))
+
+
+def state_emd(expert_states: np.ndarray, learner_states: np.ndarray, n_points: int = EMD_POINTS,
+              seed: int = 0) -> float:
+    """EMD between expert and learner state distributions (paper Fig. 1h, 8)."""
+    return emd(expert_states, learner_states, n_points, seed)
+
+
+def latent_emd(flow, states: np.ndarray, n_points: int = EMD_POINTS, seed: int = 0) -> float:
+    """EMD between the flow's latents of held-out states and as many N(0, I) samples (paper Table 1)."""
+    rng = np.random.default_rng(seed)
+    states = _subsample(states, n_points, rng).astype(np.float32)
+    latents = flow.encode(states)
+    gaussian = rng.standard_normal(latents.shape)
+    return emd(latents, gaussian, n_points, seed)
+
+
+def test_log_likelihood(flow, states: np.ndarray) -> float:
+    """Mean log-density the flow gives held-out expert states (paper Fig. 9), in nats per state."""
+    return float(np.mean(flow.log_prob(np.asarray(states, dtype=np.float32))))
+
+
+test_log_likelihood.__test__ = False  # a metric, not a pytest test
+
+
+def trajectory_states(trajectories: Sequence, include_last: bool = False) -> np.ndarray:
+    """All states of ``imitation`` trajectories stacked (the final observation left out unless asked)."""
+    return np.concatenate([t.obs if include_last else t.obs[:-1] for t in trajectories])
+
+
+def mode_frequencies(modes: Sequence[int], n_modes: int, ignore: Optional[int] = -1) -> np.ndarray:
+    """Share of episodes that ended in each mode (paper Fig. 1, 7)."""
+    modes = np.asarray(modes)
+    if ignore is not None:
+        modes = modes[modes != ignore]
+    counts = np.bincount(modes, minlength=n_modes)[:n_modes]
+    return counts / max(counts.sum(), 1)
