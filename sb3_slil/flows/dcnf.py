@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import time
 from typing import Any, Dict, List, Optional, Sequence, Union
 
 import numpy as np
@@ -60,6 +61,7 @@ class DCNF:
         self.std = torch.ones(self.dim, device=self.device)
         self.history: List[Dict[str, float]] = []
         self.training_summary: Dict[str, Any] = {}
+        self.calibration: Optional[Dict[str, float]] = None
         self.last_nfe = 0
 
     # ----------------------------------------------------------------------------------------------- inputs
@@ -77,7 +79,7 @@ class DCNF:
     # ----------------------------------------------------------------------------------------------- density
     def _log_prob_standardized(self, x: torch.Tensor, solver: SolverConfig) -> torch.Tensor:
         if self.variant == "softflow":
-            self.func.sigma = torch.zeros(x.shape[0], 1, device=x.device)
+            self.func.sigma = None  # read the density at σ = 0
         z, trace = self.cnf.integrate(x, solver)
         self.last_nfe = self.func.nfe
         return standard_normal_log_prob(z) + trace
@@ -111,7 +113,7 @@ class DCNF:
         with torch.no_grad():
             for chunk in torch.split(tensor, batch_size):
                 if self.variant == "softflow":
-                    self.func.sigma = torch.zeros(chunk.shape[0], 1, device=self.device)
+                    self.func.sigma = None
                 z, _ = self.cnf.integrate(self._standardize(chunk), self.solver, with_trace=False)
                 out.append(z)
         result = torch.cat(out)
@@ -124,7 +126,7 @@ class DCNF:
         self.func.eval()
         with torch.no_grad():
             if self.variant == "softflow":
-                self.func.sigma = torch.zeros(n, 1, device=self.device)
+                self.func.sigma = None
             x, _ = self.cnf.integrate(z, self.solver, reverse=True, with_trace=False)
         return (x * self.std + self.mean).cpu().numpy()
 
@@ -160,6 +162,7 @@ class DCNF:
         logger = logger or configure(None, [])
         optimizer = torch.optim.Adam(self.func.parameters(), lr=learning_rate)
         best_state, best_val, bad_evals = copy.deepcopy(self.func.state_dict()), -math.inf, 0
+        started = time.perf_counter()
         bar = tqdm(range(1, n_iterations + 1), desc=f"fit {self.variant}", disable=not progress_bar)
         iteration = 0
         for iteration in bar:
@@ -203,12 +206,33 @@ class DCNF:
         bar.close()
         if len(validation):
             self.func.load_state_dict(best_state)
+        self.calibrate(data)
         self.training_summary = {
             "n_states": int(len(data)), "n_validation": int(len(validation)), "iterations": iteration,
             "n_iterations": n_iterations, "batch_size": batch_size, "learning_rate": learning_rate,
             "best_val_log_prob": best_val if len(validation) else None, "seed": self.seed,
+            "wall_time_s": round(time.perf_counter() - started, 2), "torch_threads": torch.get_num_threads(),
         }
         return self
+
+    def calibrate(self, expert_states: ArrayLike, low_quantile: float = 0.05, max_states: int = 20_000) -> dict:
+        """Record where expert states fall under the flow: the ``low_quantile`` and median of their log-density.
+
+        The reward wrapper turns log P_E(s) into a reward relative to these two numbers (DESIGN §5), so that
+        states typical of the expert earn a positive reward.  ``fit`` calls this on the training states.
+        """
+        states = self._as_tensor(expert_states, "calibration states")
+        if len(states) > max_states:
+            index = torch.randperm(len(states), generator=torch.Generator().manual_seed(self.seed))[:max_states]
+            states = states[index.to(states.device)]
+        scores = self.log_prob(states).cpu().double()
+        scores = scores[torch.isfinite(scores)]
+        if len(scores) == 0:
+            raise SLILInputError("calibration states all have non-finite log-density")
+        self.calibration = {"low_quantile": low_quantile,
+                            "log_prob_low": float(torch.quantile(scores, low_quantile)),
+                            "log_prob_median": float(torch.quantile(scores, 0.5)), "n_states": int(len(scores))}
+        return self.calibration
 
     # ----------------------------------------------------------------------------------------------- files
     def save(self, path) -> None:

@@ -64,27 +64,37 @@ class ODENet(nn.Module):
         return h
 
     def forward_with_trace(self, z: torch.Tensor, context: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
-        """f(z, c) and the exact tr(∂f/∂z), carrying J = ∂h/∂z (batch × width × dim) through the layers."""
-        jacobian: Optional[torch.Tensor] = None  # None stands for the identity
+        """f(z, c) and the exact tr(∂f/∂z), carrying J = ∂h/∂z through the layers.
+
+        After the first hidden layer J = diag(s₁) W₁ is kept factorized (just s₁), so a one-hidden-layer network
+        gets its trace from one (batch × dim) · (dim × width) product: tr(diag(g) W₂ diag(s₁) W₁) =
+        Σ_k s₁ₖ (g · (W₂ ∘ W₁ᵀ))ₖ.  Each further hidden layer materializes J (batch × width × dim).
+        """
+        first_scale: Optional[torch.Tensor] = None  # J = diag(first_scale) W₁ while only one layer is behind us
+        jacobian: Optional[torch.Tensor] = None  # J, once materialized
         h = z
         last = len(self.layers) - 1
         for i, layer in enumerate(self.layers):
             gate, shift = layer.gate_and_shift(context)
+            weight = layer.linear.weight
             pre = layer.linear(h) * gate + shift
-            if i == last:
-                weight = layer.linear.weight  # (dim, width)
-                # tr(diag(gate) W J) = Σ_i gate_i Σ_k W_ik J_ki
-                if jacobian is None:
+            if i == last:  # tr(diag(gate) W J) = Σ_i gate_i Σ_k W_ik J_ki
+                if i == 0:
                     trace = (gate * torch.diagonal(weight)).sum(-1)
+                elif jacobian is None:
+                    first_weight = self.layers[0].linear.weight
+                    trace = ((gate @ (weight * first_weight.T)) * first_scale).sum(-1)
                 else:
-                    trace = torch.einsum("bi,ik,bki->b", gate, weight, jacobian)
+                    trace = (gate.unsqueeze(-1) * weight.unsqueeze(0) * jacobian.transpose(1, 2)).sum((1, 2))
                 return pre, trace
             h = torch.tanh(pre)
-            scale = (1 - h * h) * gate  # ∂h/∂(W z) = diag(tanh' · gate)
-            if jacobian is None:
-                jacobian = scale.unsqueeze(-1) * layer.linear.weight  # (batch, width, dim)
+            scale = (1 - h * h) * gate  # ∂h/∂(W h_prev) = diag(tanh' · gate)
+            if i == 0:
+                first_scale = scale
             else:
-                jacobian = scale.unsqueeze(-1) * torch.matmul(layer.linear.weight, jacobian)
+                if jacobian is None:  # materialize diag(s₁) W₁ now that a second hidden layer needs it
+                    jacobian = first_scale.unsqueeze(-1) * self.layers[0].linear.weight
+                jacobian = scale.unsqueeze(-1) * torch.matmul(weight, jacobian)
         raise RuntimeError("ODENet has no layers")
 
 
@@ -147,11 +157,13 @@ class ODEFunction(nn.Module):
         self.probe = torch.randn(like.shape, generator=generator, dtype=like.dtype, device=like.device)
 
     def context(self, t: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        time = t.expand(z.shape[0], 1).to(z)
+        """The layers' context: one row when it is the same for the whole batch (time alone, or SoftFlow at a
+        single σ), so gates and shifts are computed once per evaluation rather than once per state."""
+        time = t.reshape(1, 1).to(z)
         if self.net.context_dim == 1:
             return time
-        sigma = self.sigma if self.sigma is not None else torch.zeros_like(time)
-        return torch.cat([time, sigma.expand(z.shape[0], 1)], dim=1)
+        sigma = self.sigma if self.sigma is not None else torch.zeros(1, 1, dtype=z.dtype, device=z.device)
+        return torch.cat([time.expand(sigma.shape[0], 1), sigma.to(z)], dim=1)
 
     def forward(self, t: torch.Tensor, state):
         self.nfe += 1

@@ -64,6 +64,7 @@ def save_flow(flow, path: Union[str, Path], extra: Dict = None) -> None:
         "tensors": {name: list(t.shape) for name, t in _tensors(flow).items()},
         "checksums": {WEIGHTS: hashlib.sha256(weights).hexdigest()},
         "library_versions": _library_versions(), "training": flow.training_summary,
+        "calibration": flow.calibration,
         **(extra or getattr(flow, "extra_metadata", {}) or {}),
     }
     with atomic_path(path, suffix=".zip") as tmp:
@@ -151,6 +152,7 @@ def load_flow(path: Union[str, Path], device="auto"):
     flow.func.net.load_state_dict({k[len("net."):]: v for k, v in tensors.items() if k.startswith("net.")})
     flow.mean, flow.std = tensors["standardization.mean"].clone(), tensors["standardization.std"].clone()
     flow.training_summary = metadata.get("training", {})
+    flow.calibration = metadata.get("calibration")
     flow.metadata = metadata
     from stable_baselines3.common.utils import get_device
 

@@ -1,0 +1,72 @@
+"""Train the bundled DCNF of every task on its bundled training demonstrations (DCNF issue, item 6).
+
+Each task's flow is written to the package data (``sb3_slil.flows.load_pretrained(env_id)`` reads it) and one
+row per task is appended to ``results/pretrained_flows.csv``: training wall time, held-out log-likelihood on
+the regenerated test split and latent EMD.  A rerun skips tasks whose flow exists (``--force`` retrains).
+
+    python benchmarks/train_pretrained_flows.py [--env ID ...] [--iterations 2000] [--force]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+from common import RESULTS_DIR, append_row, read_rows, write_section
+from tqdm import tqdm
+
+from sb3_slil.experts.demonstrations import bundled_path, load_demonstrations
+from sb3_slil.flows import DCNF, pretrained_path
+from sb3_slil.metrics import latent_emd, test_log_likelihood, trajectory_states
+from sb3_slil.tasks import TASK_IDS
+
+CSV = RESULTS_DIR / "pretrained_flows.csv"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", action="append", default=None)
+    parser.add_argument("--iterations", type=int, default=2000)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--force", action="store_true")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    envs = [e for e in (args.env or TASK_IDS) if bundled_path(e).is_file()]
+    todo = [e for e in envs if args.force or not pretrained_path(e).is_file()]
+    for env_id in tqdm(todo, desc="pretrained flows"):
+        train = trajectory_states(load_demonstrations(env_id), include_last=True)
+        flow = DCNF(train.shape[1], seed=0, device="cpu")
+        flow.extra_metadata = {"env_id": env_id, "n_trajectories": len(load_demonstrations(env_id))}
+        started = time.perf_counter()
+        flow.fit(train, n_iterations=args.iterations, progress_bar=False)
+        wall = time.perf_counter() - started
+        flow.save(pretrained_path(env_id))
+        test = trajectory_states(load_demonstrations(env_id, "test"), include_last=True)
+        append_row(CSV, {
+            "env_id": env_id, "dim": flow.dim, "train_states": len(train), "iterations": flow.training_summary[
+                "iterations"], "hidden_dims": " ".join(map(str, flow.hidden_dims)),
+            "solver": f"{flow.solver.method}x{flow.solver.n_steps}", "threads": args.threads,
+            "train_wall_s": round(wall, 1), "val_log_prob": round(flow.training_summary["best_val_log_prob"], 3),
+            "test_log_prob": round(test_log_likelihood(flow, test), 3),
+            "latent_emd": round(latent_emd(flow, test), 3), "test_states": len(test),
+        })
+
+    rows = {row["env_id"]: row for row in read_rows(CSV)}
+    lines = ["| task | dim | train states | iterations | train wall time (s) | held-out val LL | test LL "
+             "(50 traj.) | latent EMD (2000 pts) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for env_id in TASK_IDS:
+        if env_id in rows:
+            r = rows[env_id]
+            lines.append(f"| {env_id} | {r['dim']} | {r['train_states']} | {r['iterations']} | "
+                         f"{r['train_wall_s']} | {r['val_log_prob']} | {r['test_log_prob']} | {r['latent_emd']} |")
+        else:
+            lines.append(f"| {env_id} | not trained yet | | | | | | |")
+    lines += ["", "DCNF defaults (one hidden layer, exact trace, RK4); log-likelihoods in nats per state, on raw "
+              "(unstandardized) states. Raw rows: `benchmarks/results/pretrained_flows.csv`."]
+    write_section("pretrained_flows", "Pretrained flows (DCNF issue)", lines)
+
+
+if __name__ == "__main__":
+    main()
