@@ -1,0 +1,73 @@
+"""The data the package ships: an expert, demonstrations, statistics and a pretrained flow for every task."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from sb3_slil.common.paths import DATA_DIR
+from sb3_slil.experts import expert_stats, load_demonstrations, load_expert
+from sb3_slil.experts.demonstrations import N_TEST_EPISODES
+from sb3_slil.flows import load_pretrained
+from sb3_slil.tasks import TASK_IDS, TASKS
+
+
+def test_bundled_data_stays_under_50_mb():
+    total = sum(p.stat().st_size for p in DATA_DIR.rglob("*") if p.is_file())
+    assert total < 50 * 2**20, f"bundled data is {total / 2**20:.1f} MB"
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_expert_is_bundled_with_its_modes(env_id):
+    expert = load_expert(env_id)
+    task = TASKS[env_id]
+    assert expert.n_modes == len(task.modes)
+    np.testing.assert_allclose(expert.mode_probabilities, [m.probability for m in task.modes])
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=0)
+    action, _ = expert.predict(obs, deterministic=True)
+    assert env.action_space.contains(action)
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_at_least_25_training_trajectories_are_bundled(env_id):
+    trajectories = load_demonstrations(env_id)
+    assert len(trajectories) >= 25
+    assert len(load_demonstrations(env_id, n=4)) == 4
+    env = gym.make(env_id)
+    assert trajectories[0].obs.shape[1:] == env.observation_space.shape
+    if TASKS[env_id].multimodal:
+        modes = {t.infos[-1]["mode"] for t in trajectories}
+        assert len(modes) > 1, f"{env_id}: demonstrations show a single mode"
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_expert_is_clearly_above_random(env_id):
+    stats = expert_stats(env_id)
+    expert, random = stats["expert"], stats["random"]
+    assert expert["episodes"] == random["episodes"] == 50
+    margin = expert["mean"] - random["mean"]
+    assert margin > 3 * (expert["std"] + random["std"]) / np.sqrt(50) and margin > 0.2 * abs(random["mean"])
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_pretrained_flow_is_bundled(env_id):
+    flow = load_pretrained(env_id, device="cpu")
+    env = gym.make(env_id)
+    assert flow.dim == env.observation_space.shape[0]
+    assert flow.calibration is not None
+    obs, _ = env.reset(seed=0)
+    assert np.isfinite(flow.log_prob(obs.astype(np.float32))).all()
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "sb3_slil/Reacher2-v0"])
+def test_test_split_is_regenerated_identically_and_cached(env_id, tmp_path, monkeypatch):
+    monkeypatch.setenv("SB3_SLIL_CACHE", str(tmp_path / "a"))
+    first = load_demonstrations(env_id, "test", n=3)
+    cached = list((tmp_path / "a" / "demonstrations").iterdir())
+    assert len(cached) == 1 and f"-{N_TEST_EPISODES}.npz" in cached[0].name
+    monkeypatch.setenv("SB3_SLIL_CACHE", str(tmp_path / "b"))
+    second = load_demonstrations(env_id, "test", n=3)
+    for a, b in zip(first, second, strict=True):
+        np.testing.assert_array_equal(a.obs, b.obs)
+    train = load_demonstrations(env_id, "train", n=3)
+    assert not np.array_equal(train[0].obs[:5], first[0].obs[:5]), "test split must differ from the train split"
