@@ -146,3 +146,11 @@ def test_cli_help():
     out = subprocess.run([sys.executable, "-m", "sb3_slil.experts", "--help"], capture_output=True, text=True,
                          env={**os.environ}, check=True).stdout
     assert "train" in out and "record" in out and "stats" in out
+
+
+def test_atomic_write_gives_ordinary_permissions(tmp_path):
+    with atomic_path(tmp_path / "f.txt") as tmp:
+        tmp.write_text("x")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (tmp_path / "f.txt").stat().st_mode & 0o777 == 0o666 & ~umask
