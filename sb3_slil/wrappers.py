@@ -16,8 +16,9 @@ wraps a VecEnv and scores all of its envs' states in one batched solve.
 
 from __future__ import annotations
 
+from collections import deque
 from pathlib import Path
-from typing import Optional, Union
+from typing import List, Optional, Union
 
 import gymnasium as gym
 import numpy as np
@@ -102,15 +103,25 @@ class VecDCNFRewardWrapper(VecEnvWrapper):
 
     For an env whose episode just ended the scored state is its ``terminal_observation`` (the state it reached),
     not the first observation of the next episode.
+
+    With ``deferred=True`` (how SLIL uses it) steps return a reward of 0 and only remember the states reached;
+    :meth:`score_pending` then scores a whole rollout in one solve, which is what keeps scoring off the hot path.
     """
 
     def __init__(self, venv: VecEnv, flow: FlowLike, reward_min: float = -1.0,
-                 reward_max: Optional[float] = 3.0, device="auto"):
+                 reward_max: Optional[float] = 3.0, device="auto", deferred: bool = False):
         super().__init__(venv)
         self.reward_fn = DensityReward(flow, reward_min, reward_max, device)
         self.reward_fn.check_observation_size(venv.observation_space, "VecDCNFRewardWrapper")
+        self.deferred = deferred
+        self._running = np.zeros(self.num_envs)
+        self._pending_states: List[np.ndarray] = []
+        self._pending_dones: List[np.ndarray] = []
+        #: wrapped (density) returns of the last 100 finished episodes
+        self.episode_returns: deque = deque(maxlen=100)
 
     def reset(self):
+        self._running[:] = 0
         return self.venv.reset()
 
     def step_wait(self):
@@ -120,4 +131,31 @@ class VecDCNFRewardWrapper(VecEnvWrapper):
             info["original_env_rew"] = rewards[i]
             if done and "terminal_observation" in info:
                 reached[i] = info["terminal_observation"]
-        return obs, self.reward_fn(reached), dones, infos
+        if self.deferred:
+            self._pending_states.append(reached)
+            self._pending_dones.append(np.array(dones, dtype=bool))
+            return obs, np.zeros(self.num_envs, dtype=np.float32), dones, infos
+        scored = self.reward_fn(reached)
+        self._track_episodes(scored[None], np.asarray(dones, dtype=bool)[None])
+        return obs, scored, dones, infos
+
+    def _track_episodes(self, rewards: np.ndarray, dones: np.ndarray) -> None:
+        for step_rewards, step_dones in zip(rewards, dones, strict=True):
+            self._running += step_rewards
+            for i in np.flatnonzero(step_dones):
+                self.episode_returns.append(float(self._running[i]))
+                self._running[i] = 0
+
+    def clear_pending(self) -> None:
+        self._pending_states.clear()
+        self._pending_dones.clear()
+
+    def score_pending(self) -> np.ndarray:
+        """Rewards of all steps since the last call, shape (steps, n_envs), from one batched solve."""
+        if not self._pending_states:
+            return np.zeros((0, self.num_envs), dtype=np.float32)
+        states = np.stack(self._pending_states)  # (steps, n_envs, dim)
+        rewards = self.reward_fn(states.reshape(-1, states.shape[-1])).reshape(states.shape[:2])
+        self._track_episodes(rewards, np.stack(self._pending_dones))
+        self.clear_pending()
+        return rewards

@@ -1,0 +1,235 @@
+"""SLIL: Stabilized Likelihood-based Imitation Learning, stage 2 (paper §4.1, Eq. 4).
+
+Paper: "SLIL — Stabilized Likelihood-based Imitation Learning" (text in ``shared/paper``).
+
+Each iteration i trains the policy on
+
+    E_(s,a)~D_E [log π(a|s)]  +  1_λ(i) · E_s~π [log P_E(s)]                         (Eq. 4)
+
+The first term is behaviour cloning on the expert pairs, every iteration.  The second is PPO on the density
+reward of a pretrained flow (calibrated, see :mod:`sb3_slil.wrappers`), only in iterations with i mod λ == 0;
+an iteration whose gate is closed collects no rollout, spends no environment steps and trains on BC alone.
+Within an open iteration the two terms are taken in turn with the policy's one optimizer: PPO's epochs first,
+then the BC steps.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any, ClassVar, Dict, List, Optional, Sequence, Type, TypeVar, Union
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
+
+from sb3_slil.common.errors import SLILInputError
+from sb3_slil.slil.buffers import DeferredRewardRolloutBuffer
+from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_slil.wrappers import VecDCNFRewardWrapper
+
+SelfSLIL = TypeVar("SelfSLIL", bound="SLIL")
+
+
+def _env_id(env: Optional[VecEnv]) -> Optional[str]:
+    if env is None:
+        return None
+    spec = env.get_attr("spec", indices=[0])[0]
+    return spec.id if spec is not None else None
+
+
+class SLIL(PPO):
+    """PPO with a behaviour-cloning term every iteration and the density reward every ``lambda_gate``-th.
+
+    :param policy: as PPO (``"MlpPolicy"``, ...).
+    :param env: as PPO.  Its VecEnv gets a :class:`~sb3_slil.wrappers.VecDCNFRewardWrapper` installed beneath any
+        ``VecNormalize``, so the flow scores raw states and the policy sees normalized ones.
+    :param demonstrations: expert trajectories (``imitation`` ``Trajectory`` list), a demonstration file, or an
+        env id (its bundled training demonstrations); default: the env's id.
+    :param flow: a ``DCNF``, a flow zip, or an env id (its pretrained flow); default: the env's id.
+    :param lambda_gate: λ of Eq. 4: the density reward (and an env rollout) in iterations i with i mod λ == 0.
+    :param bc_coef: weight of the BC term.
+    :param bc_batch_size: expert pairs per BC gradient step.
+    :param bc_steps: BC gradient steps per iteration; default: as many as PPO's (``n_epochs`` × minibatches).
+    :param n_demonstrations: use only the first N trajectories.
+    :param reward_min: lower clip of the density reward (far-off states).
+    :param reward_max: upper clip of the density reward.
+    :param ppo_kwargs: everything else is PPO's.
+    """
+
+    policy_aliases: ClassVar[Dict[str, Type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy, "CnnPolicy": CnnPolicy, "MultiInputPolicy": MultiInputPolicy,
+    }
+
+    def __init__(self, policy, env, demonstrations: Union[None, str, Path, Sequence] = None,
+                 flow: Any = None, lambda_gate: int = 2, bc_coef: float = 1.0, bc_batch_size: int = 64,
+                 bc_steps: Optional[int] = None, n_demonstrations: Optional[int] = None,
+                 reward_min: float = -1.0, reward_max: Optional[float] = 3.0, _init_setup_model: bool = True,
+                 **ppo_kwargs):
+        ppo_kwargs.setdefault("rollout_buffer_class", DeferredRewardRolloutBuffer)
+        super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)
+        if int(lambda_gate) < 1:
+            raise SLILInputError(f"lambda_gate must be a positive integer, got {lambda_gate!r}")
+        self.lambda_gate, self.bc_coef = int(lambda_gate), float(bc_coef)
+        self.bc_batch_size, self.bc_steps, self.n_demonstrations = int(bc_batch_size), bc_steps, n_demonstrations
+        self.reward_min, self.reward_max = reward_min, reward_max
+        self.demonstrations, self.flow = demonstrations, flow
+        self.slil_iteration = 0
+        self._gate_open = False
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------------------------------------- set-up
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if self.env is not None:
+            self._setup_imitation(self.env)
+        if isinstance(self.rollout_buffer, DeferredRewardRolloutBuffer) and self.env is not None:
+            self.rollout_buffer.reward_source = self.reward_wrapper.score_pending
+
+    def _setup_imitation(self, env: VecEnv) -> None:
+        """Load and check the demonstrations and the flow, and install the reward wrapper on ``env``."""
+        env_id = _env_id(env)
+        demonstrations = self.demonstrations if self.demonstrations is not None else env_id
+        flow = self.flow if self.flow is not None else env_id
+        if demonstrations is None or flow is None:
+            raise SLILInputError("SLIL needs demonstrations= and flow= for an env without a registered id")
+        self._expert_obs, self._expert_acts = self._load_demonstrations(demonstrations)
+        self._install_reward(env, flow)
+
+    def _load_demonstrations(self, demonstrations):
+        from sb3_slil.experts.demonstrations import load_demonstrations, read_demonstrations
+
+        if isinstance(demonstrations, (str, Path)):
+            if isinstance(demonstrations, Path) or str(demonstrations).endswith(".npz"):
+                trajectories = read_demonstrations(demonstrations)
+            else:
+                trajectories = load_demonstrations(str(demonstrations))
+        else:
+            trajectories = list(demonstrations)
+        if self.n_demonstrations is not None:
+            trajectories = trajectories[: self.n_demonstrations]
+        if not trajectories:
+            raise SLILInputError("demonstrations: no trajectories")
+        obs = np.concatenate([t.obs[:-1] for t in trajectories]).astype(np.float32)
+        acts = np.concatenate([t.acts for t in trajectories])
+        if obs.shape[1:] != self.observation_space.shape:
+            raise SLILInputError(f"demonstrations: observations have shape {obs.shape[1:]}, the env's are "
+                                 f"{self.observation_space.shape}")
+        if isinstance(self.action_space, spaces.Discrete):
+            if acts.ndim != 1 or not np.issubdtype(acts.dtype, np.integer) or acts.min() < 0 \
+                    or acts.max() >= self.action_space.n:
+                raise SLILInputError(f"demonstrations: actions do not fit the env's {self.action_space}")
+        elif acts.shape[1:] != self.action_space.shape:
+            raise SLILInputError(f"demonstrations: actions have shape {acts.shape[1:]}, the env's are "
+                                 f"{self.action_space.shape}")
+        return obs, acts
+
+    def _install_reward(self, env: VecEnv, flow) -> None:
+        """Put the density reward beneath VecNormalize (RL-Zoo adds it above the env wrappers).
+
+        VecNormalize's reward normalization is switched off: it would see the env's reward (or the deferred
+        zeros), not the density reward PPO trains on, which is already calibrated to about [-1, 3].
+        """
+        holder: Optional[VecEnvWrapper] = None
+        inner: VecEnv = env
+        while isinstance(inner, VecEnvWrapper):
+            if isinstance(inner, VecDCNFRewardWrapper):
+                self.reward_wrapper = inner
+                return
+            if isinstance(inner, VecNormalize):
+                holder = inner
+            inner = inner.venv
+        deferred = issubclass(self.rollout_buffer_class, DeferredRewardRolloutBuffer)
+        wrapper_args = (flow, self.reward_min, self.reward_max, self.device, deferred)
+        if holder is None:
+            self.reward_wrapper = VecDCNFRewardWrapper(env, *wrapper_args)
+            self.env = self.reward_wrapper
+        else:
+            if holder.norm_reward:
+                warnings.warn("SLIL switches off VecNormalize's reward normalization (it would normalize the "
+                              "env's reward, not the density reward)", stacklevel=3)
+                holder.norm_reward = False
+            self.reward_wrapper = VecDCNFRewardWrapper(holder.venv, *wrapper_args)
+            holder.venv = self.reward_wrapper
+
+    def set_env(self, env, force_reset: bool = True) -> None:
+        super().set_env(env, force_reset)
+        self._setup_imitation(self.env)
+
+    def _excluded_save_params(self) -> List[str]:
+        # expert data and the flow stay out of the zip; SLIL.load(path, env, demonstrations=..., flow=...)
+        return [*super()._excluded_save_params(), "demonstrations", "flow", "reward_wrapper", "_expert_obs",
+                "_expert_acts"]
+
+    # ------------------------------------------------------------------------------------------------- loop
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+        """Eq. 4's gate: iteration i collects a rollout (and trains PPO on it) only when i mod λ == 0."""
+        self.slil_iteration += 1
+        self._gate_open = self.slil_iteration % self.lambda_gate == 0
+        if not self._gate_open:
+            return True
+        self.reward_wrapper.clear_pending()
+        continue_training = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+        wrapped = self.reward_wrapper.episode_returns
+        if wrapped:
+            self.logger.record("rollout/ep_rew_wrapped_mean", float(np.mean(wrapped)))
+        return continue_training
+
+    def train(self) -> None:
+        self.logger.record("train/gate_open", int(self._gate_open))
+        if self._gate_open:
+            super().train()  # PPO on the density reward: the second term of Eq. 4
+        else:
+            self._update_learning_rate(self.policy.optimizer)
+        self._train_bc()
+
+    def _expert_batch(self, index: np.ndarray):
+        obs = self._expert_obs[index]
+        normalizer = self.get_vec_normalize_env()
+        if normalizer is not None:
+            obs = normalizer.normalize_obs(obs)  # the policy's view of the expert states
+        obs_t = th.as_tensor(obs, dtype=th.float32, device=self.device)
+        acts = self._expert_acts[index]
+        if isinstance(self.action_space, spaces.Discrete):
+            acts_t = th.as_tensor(acts, dtype=th.long, device=self.device)
+        else:
+            acts_t = th.as_tensor(acts, dtype=th.float32, device=self.device)
+        return obs_t, acts_t
+
+    def _train_bc(self) -> None:
+        """The first term of Eq. 4: gradient steps on −bc_coef · log π(a_E | s_E) over expert minibatches."""
+        self.policy.set_training_mode(True)
+        n_minibatches = max(1, (self.n_steps * self.n_envs) // self.batch_size)
+        steps = self.bc_steps if self.bc_steps is not None else self.n_epochs * n_minibatches
+        losses = []
+        for _ in range(steps):
+            index = np.random.randint(0, len(self._expert_obs), size=self.bc_batch_size)
+            obs, acts = self._expert_batch(index)
+            _, log_prob, _ = self.policy.evaluate_actions(obs, acts)
+            loss = -self.bc_coef * log_prob.mean()
+            self.policy.optimizer.zero_grad()
+            loss.backward()
+            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+            self.policy.optimizer.step()
+            losses.append(loss.item())
+        self.logger.record("train/bc_loss", float(np.mean(losses)) if losses else float("nan"))
+        self.logger.record("train/bc_steps", steps)
+        self.logger.record("train/slil_iteration", self.slil_iteration)
+
+    def expert_nll(self) -> float:
+        """Mean −log π(a_E | s_E) over all expert pairs (how well the policy clones the expert)."""
+        self.policy.set_training_mode(False)
+        with th.no_grad():
+            obs, acts = self._expert_batch(np.arange(len(self._expert_obs)))
+            _, log_prob, _ = self.policy.evaluate_actions(obs, acts)
+        return float(-log_prob.mean())
+
+    def learn(self: SelfSLIL, total_timesteps: int, callback=None, log_interval: int = 1,
+              tb_log_name: str = "SLIL", reset_num_timesteps: bool = True, progress_bar: bool = False) -> SelfSLIL:
+        return super().learn(total_timesteps=total_timesteps, callback=callback, log_interval=log_interval,
+                             tb_log_name=tb_log_name, reset_num_timesteps=reset_num_timesteps,
+                             progress_bar=progress_bar)

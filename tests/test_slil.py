@@ -1,0 +1,175 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from imitation.data.types import Trajectory
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import KVWriter, Logger
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_slil import DCNF, SLIL
+from sb3_slil.common.errors import SLILInputError
+from sb3_slil.wrappers import VecDCNFRewardWrapper
+
+TINY = dict(n_steps=64, batch_size=64, n_epochs=2, policy_kwargs={"net_arch": [16]}, seed=0)
+
+
+def _rollouts(env_id, n=4, length=40, seed=0):
+    """Demonstrations from a fixed simple controller (a stand-in expert), plus a flow fitted to their states."""
+    env = gym.make(env_id)
+    rng = np.random.default_rng(seed)
+    trajectories = []
+    for k in range(n):
+        obs, _ = env.reset(seed=seed + k)
+        observations, actions = [obs], []
+        for _ in range(length):
+            if isinstance(env.action_space, gym.spaces.Discrete):
+                action = int(obs[2] + 0.5 * obs[3] > 0)  # push toward the pole's lean
+            else:
+                action = np.clip(0.3 * np.ones(env.action_space.shape) + 0.05 * rng.normal(
+                    size=env.action_space.shape), -1, 1).astype(np.float32)
+            obs, _, term, trunc, _ = env.step(action)
+            observations.append(obs)
+            actions.append(action)
+            if term or trunc:
+                break
+        trajectories.append(Trajectory(obs=np.array(observations, dtype=np.float32), acts=np.array(actions),
+                                       infos=None, terminal=True))
+    states = np.concatenate([t.obs for t in trajectories])
+    flow = DCNF(states.shape[1], hidden_dims=(8,), seed=0, device="cpu").fit(states, n_iterations=10,
+                                                                             batch_size=64, progress_bar=False)
+    return trajectories, flow
+
+
+@pytest.fixture(scope="module")
+def cartpole():
+    return _rollouts("CartPole-v1")
+
+
+@pytest.fixture(scope="module")
+def reacher():
+    return _rollouts("sb3_slil/Reacher1-v0")
+
+
+def test_closed_gate_spends_no_env_steps(cartpole):
+    demos, flow = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=3, **TINY)
+    steps, gates = [], []
+    callback = _NoCallback(model)
+    for _ in range(6):
+        before = model.num_timesteps
+        model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+        steps.append(model.num_timesteps - before)
+        gates.append(model._gate_open)
+    assert gates == [False, False, True, False, False, True]
+    assert steps == [0, 0, 64, 0, 0, 64]
+
+
+def _NoCallback(model):
+    """What ``learn`` hands collect_rollouts: SB3's set-up (env reset, callback wrapped)."""
+    _, callback = model._setup_learn(10**9, None)
+    return callback
+
+
+class _Recorder(KVWriter):
+    def __init__(self):
+        self.rows = []
+
+    def write(self, key_values, key_excluded, step=0):
+        self.rows.append(dict(key_values))
+
+
+def test_learn_counts_only_env_steps_and_logs_slil_keys(cartpole):
+    demos, flow = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=2, **TINY)
+    recorder = _Recorder()
+    model.set_logger(Logger(None, [recorder]))
+    model.learn(192)
+    assert model.num_timesteps == 192
+    assert model.slil_iteration == 6  # three BC-only iterations and three with a rollout
+    keys = set().union(*recorder.rows)
+    assert {"train/bc_loss", "train/gate_open", "rollout/ep_rew_wrapped_mean", "train/value_loss"} <= keys
+    assert [row["train/gate_open"] for row in recorder.rows if "train/gate_open" in row] == [0, 1, 0, 1, 0]
+
+
+def test_bc_term_lowers_expert_nll(cartpole):
+    demos, flow = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=1000, bc_steps=200,
+                 learning_rate=3e-3, **TINY)
+    before = model.expert_nll()
+    model.collect_rollouts(model.env, _NoCallback(model), model.rollout_buffer, model.n_steps)
+    model.train()  # gate closed: BC alone
+    assert model.num_timesteps == 0
+    assert model.expert_nll() < before - 0.2
+
+
+def test_box_actions_and_vecnormalize_view_of_expert_states(reacher):
+    demos, flow = reacher
+    venv = VecNormalize(make_vec_env("sb3_slil/Reacher1-v0", n_envs=2, seed=0))
+    with pytest.warns(UserWarning, match="reward normalization"):
+        model = SLIL("MlpPolicy", venv, demonstrations=demos, flow=flow, **TINY)
+    assert isinstance(venv.venv, VecDCNFRewardWrapper)  # beneath VecNormalize: the flow sees raw states
+    model.learn(128)
+    obs, _ = model._expert_batch(np.arange(5))
+    np.testing.assert_allclose(obs.numpy(), venv.normalize_obs(model._expert_obs[:5]), rtol=1e-5)
+
+
+def test_deferred_scoring_equals_step_by_step_scoring(cartpole):
+    demos, flow = cartpole
+    buffers = []
+    for buffer_class in (None, RolloutBuffer):
+        kwargs = dict(TINY, rollout_buffer_class=buffer_class) if buffer_class else dict(TINY)
+        model = SLIL("MlpPolicy", make_vec_env("CartPole-v1", n_envs=2, seed=1), demonstrations=demos, flow=flow,
+                     lambda_gate=1, **kwargs)
+        torch.manual_seed(0)
+        model.collect_rollouts(model.env, _NoCallback(model), model.rollout_buffer, model.n_steps)
+        buffers.append((model.rollout_buffer.rewards.copy(), model.rollout_buffer.returns.copy()))
+    np.testing.assert_allclose(buffers[0][0], buffers[1][0], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(buffers[0][1], buffers[1][1], rtol=1e-5, atol=1e-5)
+
+
+def test_save_load_round_trip_keeps_expert_data_out(cartpole, tmp_path):
+    demos, flow = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, **TINY).learn(64)
+    path = tmp_path / "slil.zip"
+    model.save(path)
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(path) as archive:
+        data = json.loads(archive.read("data"))
+    assert not {"_expert_obs", "_expert_acts", "demonstrations", "flow", "reward_wrapper"} & set(data)
+    loaded = SLIL.load(path, device="cpu")
+    obs = np.random.default_rng(0).normal(size=(8, 4)).astype(np.float32)
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0],
+                                  loaded.predict(obs, deterministic=True)[0])
+    assert loaded.lambda_gate == model.lambda_gate and loaded.bc_coef == model.bc_coef
+    again = SLIL.load(path, env=make_vec_env("CartPole-v1", n_envs=1), demonstrations=demos, flow=flow)
+    again.learn(64)
+
+
+def test_demonstrations_for_another_env_are_refused(cartpole, reacher):
+    demos, _ = cartpole
+    _, reacher_flow = reacher
+    with pytest.raises(SLILInputError, match=r"observations have shape \(4,\), the env's are \(8,\)"):
+        SLIL("MlpPolicy", "sb3_slil/Reacher1-v0", demonstrations=demos, flow=reacher_flow, **TINY)
+
+
+def test_flow_for_another_observation_size_is_refused(cartpole, reacher):
+    demos, _ = cartpole
+    _, reacher_flow = reacher
+    with pytest.raises(SLILInputError, match="flow was trained on 8-dimensional states"):
+        SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=reacher_flow, **TINY)
+
+
+def test_missing_flow_path_is_refused(cartpole, tmp_path):
+    demos, _ = cartpole
+    with pytest.raises(SLILInputError, match="no such flow file"):
+        SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=str(tmp_path / "nope.zip"), **TINY)
+
+
+def test_bad_lambda_is_refused(cartpole):
+    demos, flow = cartpole
+    with pytest.raises(SLILInputError, match="lambda_gate must be a positive integer"):
+        SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=0, **TINY)
