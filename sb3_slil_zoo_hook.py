@@ -7,19 +7,23 @@ package installs ``sb3_slil_zoo.pth``, which imports this module at interpreter 
 right after the module has executed.  Programs that never import RL-Zoo pay for one small import.
 """
 
-import importlib.abc
-import importlib.machinery
+import importlib.machinery  # already loaded by the interpreter; importlib.abc would pull in typing (~15 ms)
 import sys
 
 _TARGETS = ("rl_zoo3.utils", "rl_zoo3.hyperparams_opt", "rl_zoo3.exp_manager")
 
 
-class _RegisterAfterExec(importlib.abc.Loader):
+class _RegisterAfterExec:
+    """Wraps the module's real loader: executes it, then registers SLIL in it."""
+
     def __init__(self, loader):
         self.loader = loader
 
     def create_module(self, spec):
         return self.loader.create_module(spec)
+
+    def __getattr__(self, name):  # get_source, get_filename, ...: tracebacks and inspect still work
+        return getattr(self.loader, name)
 
     def exec_module(self, module):
         self.loader.exec_module(module)
@@ -28,7 +32,9 @@ class _RegisterAfterExec(importlib.abc.Loader):
         zoo.register(module)
 
 
-class _ZooFinder(importlib.abc.MetaPathFinder):
+class _ZooFinder:
+    """A meta path finder (duck-typed) that only answers for the three RL-Zoo modules."""
+
     def find_spec(self, name, path=None, target=None):
         if name not in _TARGETS:
             return None
