@@ -24,7 +24,7 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("--learning-rate", type=float, default=1e-3)
     train.add_argument("--hidden", type=int, nargs="+", default=[256], help="hidden widths of the ODE network")
     train.add_argument("--sigma-start", type=float, default=0.5, help="σ_1 in standardized units")
-    train.add_argument("--steps", type=int, default=8, help="RK4 steps per solve")
+    train.add_argument("--steps", type=int, default=4, help="RK4 steps per solve")
     train.add_argument("--divergence", choices=["exact", "hutchinson"], default="exact")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--no-progress", action="store_true")

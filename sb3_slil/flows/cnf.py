@@ -26,7 +26,7 @@ ADAPTIVE = ("dopri5", "bosh3", "adaptive_heun", "dopri8")
 @dataclass(frozen=True)
 class SolverConfig:
     method: str = "rk4"
-    n_steps: int = 8
+    n_steps: int = 4
     rtol: float = 1e-5
     atol: float = 1e-5
     max_nfe: int = 10_000

@@ -33,7 +33,7 @@ class DCNF:
     :param variant: ``"dcnf"`` (linear noise schedule, the paper's), ``"cnf"`` (no noise) or ``"softflow"``.
     :param hidden_dims: hidden widths of the concat-squash ODE network.
     :param sigma_start: σ_1, the first noise level, in standardized units (SoftFlow: the largest σ drawn).
-    :param solver: how ``log_prob`` and training solve the ODE (fixed-grid ``rk4`` with 8 steps by default).
+    :param solver: how ``log_prob`` and training solve the ODE (fixed-grid ``rk4`` with 4 steps by default).
     :param train_divergence: ``"exact"`` or ``"hutchinson"`` (its noise fixed for each solve) during training;
         inference always uses the exact trace.
     :param device: SB3's device argument (``"auto"`` picks CUDA when present).
