@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.cli import run_command
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -40,35 +40,30 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    import torch
+    return run_command(lambda: _run(args))
 
-    torch.set_num_threads(1)  # two jobs share this machine's two cores
-    try:
-        if args.command == "train":
-            from sb3_slil.experts.training import train_expert
 
-            out = train_expert(args.env, args.out, args.run_dir, args.timesteps, args.seed, args.checkpoint_every,
-                               not args.no_progress, args.mode)
-            print(f"expert for {args.env} in {out}")
-        elif args.command == "record":
-            from sb3_slil.experts.demonstrations import record_demonstrations
+def _run(args) -> None:
+    if args.command == "train":
+        from sb3_slil.experts.training import train_expert
 
-            out = record_demonstrations(args.env, args.n_episodes, args.seed, args.out, expert=args.expert)
-            print(f"{args.n_episodes} episodes of {args.env} in {out}")
-        else:
-            import json
+        out = train_expert(args.env, args.out, args.run_dir, args.timesteps, args.seed, args.checkpoint_every,
+                           not args.no_progress, args.mode)
+        print(f"expert for {args.env} in {out}")
+    elif args.command == "record":
+        from sb3_slil.experts.demonstrations import record_demonstrations
 
-            from sb3_slil.experts.evaluation import measure_stats, save_stats
+        out = record_demonstrations(args.env, args.n_episodes, args.seed, args.out, expert=args.expert)
+        print(f"{args.n_episodes} episodes of {args.env} in {out}")
+    else:
+        import json
 
-            result = measure_stats(args.env, args.n_episodes, args.seed)
-            if args.save:
-                save_stats(result)
-            print(json.dumps(result, indent=2))
-    except (SLILInputError, KeyError) as exc:
-        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        print(f"error: {message}", file=sys.stderr)
-        return 2
-    return 0
+        from sb3_slil.experts.evaluation import measure_stats, save_stats
+
+        result = measure_stats(args.env, args.n_episodes, args.seed)
+        if args.save:
+            save_stats(result)
+        print(json.dumps(result, indent=2))
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from sb3_slil.common.cli import run_command
 from sb3_slil.common.errors import SLILInputError
 
 
@@ -42,52 +43,47 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    import torch
+    return run_command(lambda: _run(args))
 
-    torch.set_num_threads(1)  # two jobs share this machine's two cores
-    try:
-        if args.command == "train":
-            from sb3_slil.experts.demonstrations import load_demonstrations
-            from sb3_slil.flows.cnf import SolverConfig
-            from sb3_slil.flows.dcnf import DCNF
-            from sb3_slil.metrics import trajectory_states
 
-            states = trajectory_states(load_demonstrations(args.env, "train", args.n_trajectories),
-                                       include_last=True)
-            flow = DCNF(states.shape[1], variant=args.variant, hidden_dims=args.hidden,
-                        sigma_start=args.sigma_start, solver=SolverConfig("rk4", n_steps=args.steps),
-                        train_divergence=args.divergence, seed=args.seed)
-            flow.extra_metadata = {"env_id": args.env, "n_trajectories": args.n_trajectories}
-            flow.fit(states, n_iterations=args.iterations, batch_size=args.batch_size,
-                     learning_rate=args.learning_rate, progress_bar=not args.no_progress)
-            flow.save(args.out)
-            print(f"{flow} -> {args.out} (best held-out log-likelihood "
-                  f"{flow.training_summary['best_val_log_prob']:.3f})")
-        elif args.command == "evaluate":
-            from sb3_slil.experts.demonstrations import load_demonstrations
-            from sb3_slil.flows.dcnf import DCNF
-            from sb3_slil.metrics import latent_emd, test_log_likelihood, trajectory_states
+def _run(args) -> None:
+    if args.command == "train":
+        from sb3_slil.experts.demonstrations import load_demonstrations
+        from sb3_slil.flows.cnf import SolverConfig
+        from sb3_slil.flows.dcnf import DCNF
+        from sb3_slil.metrics import trajectory_states
 
-            flow = DCNF.load(args.path)
-            states = trajectory_states(load_demonstrations(args.env, "test", args.n_test), include_last=True)
-            if states.shape[1] != flow.dim:
-                raise SLILInputError(f"{args.path}: flow is for {flow.dim}-dimensional states, {args.env} has "
-                                     f"{states.shape[1]}")
-            print(json.dumps({"env_id": args.env, "test_trajectories": args.n_test, "test_states": len(states),
-                              "test_log_likelihood": test_log_likelihood(flow, states),
-                              "latent_emd": latent_emd(flow, states, args.emd_points),
-                              "emd_points": args.emd_points}, indent=2))
-        else:
-            from sb3_slil.flows.serialization import read_flow_file
+        states = trajectory_states(load_demonstrations(args.env, "train", args.n_trajectories),
+                                   include_last=True)
+        flow = DCNF(states.shape[1], variant=args.variant, hidden_dims=args.hidden,
+                    sigma_start=args.sigma_start, solver=SolverConfig("rk4", n_steps=args.steps),
+                    train_divergence=args.divergence, seed=args.seed)
+        flow.extra_metadata = {"env_id": args.env, "n_trajectories": args.n_trajectories}
+        flow.fit(states, n_iterations=args.iterations, batch_size=args.batch_size,
+                 learning_rate=args.learning_rate, progress_bar=not args.no_progress)
+        flow.save(args.out)
+        print(f"{flow} -> {args.out} (best held-out log-likelihood "
+              f"{flow.training_summary['best_val_log_prob']:.3f})")
+    elif args.command == "evaluate":
+        from sb3_slil.experts.demonstrations import load_demonstrations
+        from sb3_slil.flows.dcnf import DCNF
+        from sb3_slil.metrics import latent_emd, test_log_likelihood, trajectory_states
 
-            metadata, tensors = read_flow_file(args.path)
-            metadata["n_parameters"] = int(sum(t.numel() for k, t in tensors.items() if k.startswith("net.")))
-            print(json.dumps(metadata, indent=2))
-    except (SLILInputError, KeyError) as exc:
-        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        print(f"error: {message}", file=sys.stderr)
-        return 2
-    return 0
+        flow = DCNF.load(args.path)
+        states = trajectory_states(load_demonstrations(args.env, "test", args.n_test), include_last=True)
+        if states.shape[1] != flow.dim:
+            raise SLILInputError(f"{args.path}: flow is for {flow.dim}-dimensional states, {args.env} has "
+                                 f"{states.shape[1]}")
+        print(json.dumps({"env_id": args.env, "test_trajectories": args.n_test, "test_states": len(states),
+                          "test_log_likelihood": test_log_likelihood(flow, states),
+                          "latent_emd": latent_emd(flow, states, args.emd_points),
+                          "emd_points": args.emd_points}, indent=2))
+    else:
+        from sb3_slil.flows.serialization import read_flow_file
+
+        metadata, tensors = read_flow_file(args.path)
+        metadata["n_parameters"] = int(sum(t.numel() for k, t in tensors.items() if k.startswith("net.")))
+        print(json.dumps(metadata, indent=2))
 
 
 if __name__ == "__main__":
