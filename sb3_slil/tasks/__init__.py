@@ -67,7 +67,8 @@ TASKS: Dict[str, Task] = {
             "HalfCheetah-v4",
         ),
         Task("Ant-v4", zoo_hyperparams="Ant-v4"),
-        Task("Humanoid-v4", zoo_hyperparams="Humanoid-v4"),
+        # RL-Zoo trains TRPO on Humanoid for 2M steps; the bundled expert had 1M (what two shared cores allowed).
+        Task("Humanoid-v4", zoo_hyperparams="Humanoid-v4", n_timesteps=1_000_000),
     ]
 }
 
