@@ -39,7 +39,7 @@ PAPER_EMD = {
 def run_one(env_id: str, n_traj: int, variant: str, seed: int, iterations: int, test_states: np.ndarray):
     from sb3_slil.experts.demonstrations import load_demonstrations
     from sb3_slil.flows import DCNF
-    from sb3_slil.metrics import latent_emd, test_log_likelihood, trajectory_states
+    from sb3_slil.metrics import latent_emd, marginal_latent_emd, test_log_likelihood, trajectory_states
 
     train = trajectory_states(load_demonstrations(env_id, "train", n_traj), include_last=True)
     flow = DCNF(train.shape[1], variant=variant, seed=seed, device="cpu")
@@ -50,6 +50,7 @@ def run_one(env_id: str, n_traj: int, variant: str, seed: int, iterations: int, 
         "iterations_run": flow.training_summary["iterations"], "train_states": len(train),
         "test_states": len(test_states), "test_log_prob": round(test_log_likelihood(flow, test_states), 4),
         "latent_emd": round(latent_emd(flow, test_states, seed=seed), 4), "emd_points": 2000,
+        "marginal_latent_emd": round(marginal_latent_emd(flow, test_states, seed=seed), 4),
         "train_wall_s": round(time.perf_counter() - started, 1),
     }
 
@@ -58,7 +59,7 @@ def _stats(rows, env_id, variant, key):
     means, stds = [], []
     for n in TRAJECTORIES:
         values = [float(r[key]) for r in rows if r["env_id"] == env_id and r["variant"] == variant
-                  and int(r["n_trajectories"]) == n]
+                  and int(r["n_trajectories"]) == n and r.get(key) not in (None, "")]
         means.append(np.mean(values) if values else np.nan)
         stds.append(np.std(values) if values else np.nan)
     return np.array(means), np.array(stds)
@@ -95,7 +96,14 @@ def report(rows) -> None:
             mean, std = _stats(rows, env_id, variant, "test_log_prob")
             lines.append(f"| {env_id} | {LABELS[variant]} | " + " | ".join(
                 "—" if np.isnan(m) else f"{m:.2f} ± {s:.2f}" for m, s in zip(mean, std, strict=True)) + " |")
-    lines += ["", "Latent EMD to N(0, I) (Table 1), ours (mean ± std) / paper:", "",
+    from sb3_slil.metrics import gaussian_emd_floor
+
+    floors = {e: gaussian_emd_floor(11 if e.startswith("Hopper") else 17) for e in envs}
+    lines += ["", "Latent EMD to N(0, I) (Table 1), ours (mean ± std) / paper. The floor is the EMD between two "
+              "independent 2000-point samples of N(0, I) in the same dimension, what a perfect flow would score "
+              "with this estimator: " + ", ".join(f"{e} {f:.2f}" for e, f in floors.items()) + ". The paper's "
+              "DCNF numbers are below that floor, so it must have measured EMD differently (its text does not "
+              "say how); the per-dimension view further down does not depend on the dimension that way.", "",
               "| task | variant | " + " | ".join(f"{n} traj." for n in TRAJECTORIES) + " |",
               "|---|---|" + "---:|" * len(TRAJECTORIES)]
     for env_id in envs:
@@ -105,6 +113,14 @@ def report(rows) -> None:
             lines.append(f"| {env_id} | {LABELS[variant]} | " + " | ".join(
                 ("—" if np.isnan(m) else f"{m:.2f} ± {s:.2f}") + f" / {p}"
                 for m, s, p in zip(mean, std, paper, strict=True)) + " |")
+    lines += ["", "Per-dimension latent EMD (mean over dimensions of the exact 1-D EMD to N(0, 1), 20000 points):",
+              "", "| task | variant | " + " | ".join(f"{n} traj." for n in TRAJECTORIES) + " |",
+              "|---|---|" + "---:|" * len(TRAJECTORIES)]
+    for env_id in envs:
+        for variant in VARIANTS:
+            mean, std = _stats(rows, env_id, variant, "marginal_latent_emd")
+            lines.append(f"| {env_id} | {LABELS[variant]} | " + " | ".join(
+                "—" if np.isnan(m) else f"{m:.3f} ± {s:.3f}" for m, s in zip(mean, std, strict=True)) + " |")
     lines += ["", "Each run: the first N bundled training trajectories, the package's DCNF defaults "
               f"({rows[0]['iterations']} iterations, batch 512), the variant's noise only differing; 50 "
               "held-out trajectories; EMD on 2000 points a side (exact, POT). Raw rows: "

@@ -18,7 +18,13 @@ from tqdm import tqdm
 
 from sb3_slil.experts.demonstrations import bundled_path, load_demonstrations
 from sb3_slil.flows import DCNF, pretrained_path
-from sb3_slil.metrics import latent_emd, test_log_likelihood, trajectory_states
+from sb3_slil.metrics import (
+    gaussian_emd_floor,
+    latent_emd,
+    marginal_latent_emd,
+    test_log_likelihood,
+    trajectory_states,
+)
 from sb3_slil.tasks import TASK_IDS
 
 CSV = RESULTS_DIR / "pretrained_flows.csv"
@@ -51,20 +57,28 @@ def main() -> None:
             "train_wall_s": round(wall, 1), "val_log_prob": round(flow.training_summary["best_val_log_prob"], 3),
             "test_log_prob": round(test_log_likelihood(flow, test), 3),
             "latent_emd": round(latent_emd(flow, test), 3), "test_states": len(test),
+            "gaussian_emd_floor": round(gaussian_emd_floor(flow.dim), 3),
+            "marginal_latent_emd": round(marginal_latent_emd(flow, test), 4),
         })
 
     rows = {row["env_id"]: row for row in read_rows(CSV)}
     lines = ["| task | dim | train states | iterations | train wall time (s) | held-out val LL | test LL "
-             "(50 traj.) | latent EMD (2000 pts) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "(50 traj.) | latent EMD (2000 pts) | Gaussian floor | per-dim. latent EMD |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for env_id in TASK_IDS:
         if env_id in rows:
             r = rows[env_id]
+            floor = r.get("gaussian_emd_floor") or f"{gaussian_emd_floor(int(r['dim'])):.3f}"
+            marginal = r.get("marginal_latent_emd") or "—"
             lines.append(f"| {env_id} | {r['dim']} | {r['train_states']} | {r['iterations']} | "
-                         f"{r['train_wall_s']} | {r['val_log_prob']} | {r['test_log_prob']} | {r['latent_emd']} |")
+                         f"{r['train_wall_s']} | {r['val_log_prob']} | {r['test_log_prob']} | {r['latent_emd']} | "
+                         f"{floor} | {marginal} |")
         else:
-            lines.append(f"| {env_id} | not trained yet | | | | | | |")
+            lines.append(f"| {env_id} | not trained yet | | | | | | | | |")
     lines += ["", "DCNF defaults (one hidden layer, exact trace, RK4); log-likelihoods in nats per state, on raw "
-              "(unstandardized) states. Raw rows: `benchmarks/results/pretrained_flows.csv`."]
+              "(unstandardized) states. The Gaussian floor is the EMD between two independent 2000-point N(0, I) "
+              "samples of that dimension (what a perfect flow would score); the per-dimension latent EMD is the "
+              "mean 1-D EMD to N(0, 1). Raw rows: `benchmarks/results/pretrained_flows.csv`."]
     write_section("pretrained_flows", "Pretrained flows (DCNF issue)", lines)
 
 

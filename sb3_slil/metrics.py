@@ -52,6 +52,27 @@ def latent_emd(flow, states: np.ndarray, n_points: int = EMD_POINTS, seed: int =
     return emd(latents, gaussian, n_points, seed)
 
 
+def gaussian_emd_floor(dim: int, n_points: int = EMD_POINTS, seed: int = 0) -> float:
+    """EMD between two independent samples of N(0, I) of ``n_points`` each: what a perfect flow would score.
+
+    Finite samples keep the EMD away from zero, more so in high dimensions (about 3.2 for 2000 points in 17-d),
+    so a latent EMD is only meaningful next to this floor.
+    """
+    rng = np.random.default_rng(seed + 1)
+    return emd(rng.standard_normal((n_points, dim)), rng.standard_normal((n_points, dim)), n_points, seed)
+
+
+def marginal_latent_emd(flow, states: np.ndarray, n_points: int = 20_000, seed: int = 0) -> float:
+    """Mean over latent dimensions of the 1-D EMD between the latents and N(0, 1) samples (scipy's exact 1-D
+    Wasserstein distance), a cheap view that does not grow with the dimension the way the joint EMD does."""
+    from scipy.stats import wasserstein_distance
+
+    rng = np.random.default_rng(seed)
+    latents = flow.encode(_subsample(states, n_points, rng).astype(np.float32))
+    gaussian = rng.standard_normal(latents.shape)
+    return float(np.mean([wasserstein_distance(latents[:, j], gaussian[:, j]) for j in range(latents.shape[1])]))
+
+
 def test_log_likelihood(flow, states: np.ndarray) -> float:
     """Mean log-density the flow gives held-out expert states (paper Fig. 9), in nats per state."""
     return float(np.mean(flow.log_prob(np.asarray(states, dtype=np.float32))))

@@ -2,7 +2,15 @@ import numpy as np
 import pytest
 
 from sb3_slil.flows import DCNF
-from sb3_slil.metrics import emd, latent_emd, mode_frequencies, scaled_return, test_log_likelihood
+from sb3_slil.metrics import (
+    emd,
+    gaussian_emd_floor,
+    latent_emd,
+    marginal_latent_emd,
+    mode_frequencies,
+    scaled_return,
+    test_log_likelihood,
+)
 
 
 def test_scaled_return_maps_expert_to_one_and_random_to_zero():
@@ -39,3 +47,15 @@ def test_latent_emd_is_small_for_the_identity_flow():
 
 def test_mode_frequencies():
     np.testing.assert_allclose(mode_frequencies([0, 1, 1, 3, -1], 4), [0.25, 0.5, 0.0, 0.25])
+
+
+def test_gaussian_floor_grows_with_dimension_and_marginal_emd_sees_a_shift():
+    import torch
+
+    assert gaussian_emd_floor(1, 500) < gaussian_emd_floor(8, 500)
+    flow = DCNF(3, hidden_dims=(4,), device="cpu")
+    for p in flow.func.parameters():
+        torch.nn.init.zeros_(p)
+    rng = np.random.default_rng(2)
+    assert marginal_latent_emd(flow, rng.standard_normal((4000, 3)), n_points=4000) < 0.05
+    assert marginal_latent_emd(flow, rng.standard_normal((4000, 3)) + 1.0, n_points=4000) > 0.9
