@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import datetime as dt
+import io
 import os
 import platform
 import re
@@ -39,16 +40,24 @@ def read_rows(path: Path) -> List[Dict[str, str]]:
 
 
 def append_row(path: Path, row: Dict[str, object]) -> None:
-    """Append one finished run; the header is written with the first row (a killed sweep loses no row)."""
-    new = not path.is_file()
+    """Append one finished run (a killed sweep loses no row); a row with new columns widens the file's header."""
+    from sb3_slil.common.atomic import write_text_atomic
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(row))
-        if new:
-            writer.writeheader()
-        writer.writerow(row)
-        handle.flush()
-        os.fsync(handle.fileno())
+    rows = read_rows(path)
+    header = list(rows[0].keys()) if rows else []
+    if rows and set(row) <= set(header):
+        with open(path, "a", newline="") as handle:
+            csv.DictWriter(handle, fieldnames=header).writerow(row)
+            handle.flush()
+            os.fsync(handle.fileno())
+        return
+    header += [key for key in row if key not in header]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=header)
+    writer.writeheader()
+    writer.writerows([*rows, row])
+    write_text_atomic(path, buffer.getvalue())
 
 
 def write_section(name: str, title: str, body_lines: Iterable[str]) -> None:
