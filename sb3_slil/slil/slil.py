@@ -53,7 +53,8 @@ class SLIL(PPO):
     :param lambda_gate: λ of Eq. 4: the density reward (and an env rollout) in iterations i with i mod λ == 0.
     :param bc_coef: weight of the BC term.
     :param bc_batch_size: expert pairs per BC gradient step.
-    :param bc_steps: BC gradient steps per iteration; default: as many as PPO's (``n_epochs`` × minibatches).
+    :param bc_steps: BC gradient steps per iteration; default: enough for BC to see as many expert pairs as PPO's
+        epochs draw from a rollout (``n_epochs × n_steps × n_envs / bc_batch_size``).
     :param n_demonstrations: use only the first N trajectories.
     :param reward_min: lower clip of the density reward (far-off states).
     :param reward_max: upper clip of the density reward.
@@ -65,7 +66,7 @@ class SLIL(PPO):
     }
 
     def __init__(self, policy, env, demonstrations: Union[None, str, Path, Sequence] = None,
-                 flow: Any = None, lambda_gate: int = 2, bc_coef: float = 1.0, bc_batch_size: int = 64,
+                 flow: Any = None, lambda_gate: int = 2, bc_coef: float = 1.0, bc_batch_size: int = 256,
                  bc_steps: Optional[int] = None, n_demonstrations: Optional[int] = None,
                  reward_min: float = -1.0, reward_max: Optional[float] = 3.0, _init_setup_model: bool = True,
                  **ppo_kwargs):
@@ -203,8 +204,10 @@ class SLIL(PPO):
     def _train_bc(self) -> None:
         """The first term of Eq. 4: gradient steps on −bc_coef · log π(a_E | s_E) over expert minibatches."""
         self.policy.set_training_mode(True)
-        n_minibatches = max(1, (self.n_steps * self.n_envs) // self.batch_size)
-        steps = self.bc_steps if self.bc_steps is not None else self.n_epochs * n_minibatches
+        # Large BC batches and fewer steps: on a CPU a step's cost is mostly per-call overhead, so this keeps the
+        # BC term's share of an iteration small while it sees as many samples as PPO does.
+        samples = self.n_epochs * self.n_steps * self.n_envs
+        steps = self.bc_steps if self.bc_steps is not None else max(1, -(-samples // self.bc_batch_size))
         losses = []
         for _ in range(steps):
             index = np.random.randint(0, len(self._expert_obs), size=self.bc_batch_size)

@@ -20,7 +20,7 @@ default: &slil-defaults
   ent_coef: 0.0
   lambda_gate: 2
   bc_coef: 1.0
-  bc_batch_size: 64
+  bc_batch_size: 256
 
 CartPole-v1:
   <<: *slil-defaults
