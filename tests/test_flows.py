@@ -297,3 +297,23 @@ def test_cnf_integrate_round_trip():
     z, _ = cnf.integrate(x, solver, with_trace=False)
     back, _ = cnf.integrate(z, solver, reverse=True, with_trace=False)
     torch.testing.assert_close(back, x, atol=1e-4, rtol=1e-4)
+
+
+def test_cli_train_evaluate_info(tmp_path):
+    out = tmp_path / "cp.zip"
+    cli = [sys.executable, "-m", "sb3_slil.flows"]
+    train = subprocess.run([*cli, "train", "--env", "CartPole-v1", "--n-trajectories", "2", "--iterations", "5",
+                            "--hidden", "8", "--batch-size", "64", "--out", str(out), "--no-progress"],
+                           capture_output=True, text=True)
+    assert train.returncode == 0, train.stderr
+    info = subprocess.run([*cli, "info", str(out)], capture_output=True, text=True, check=True)
+    meta = json.loads(info.stdout)
+    assert meta["env_id"] == "CartPole-v1" and meta["n_trajectories"] == 2 and meta["architecture"]["dim"] == 4
+    evaluate = subprocess.run([*cli, "evaluate", str(out), "--env", "CartPole-v1", "--n-test", "50",
+                               "--emd-points", "200"], capture_output=True, text=True)
+    assert evaluate.returncode == 0, evaluate.stderr
+    result = json.loads(evaluate.stdout)
+    assert np.isfinite(result["test_log_likelihood"]) and result["emd_points"] == 200
+    wrong = subprocess.run([*cli, "evaluate", str(out), "--env", "sb3_slil/Reacher1-v0"], capture_output=True,
+                           text=True)
+    assert wrong.returncode == 2 and "flow is for 4-dimensional states" in wrong.stderr
