@@ -56,7 +56,7 @@ def test_killed_training_resumes_from_last_checkpoint(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     run = ModeRun(run_dir / "mode0")
-    assert run.latest is not None and not run.done, "the kill should leave a checkpoint and no done marker"
+    assert run.latest is not None and run.done_steps() == 0, "a kill leaves a checkpoint and no done marker"
     done_steps = int(run.latest.name.split("-")[1])
     assert done_steps >= 1024
     assert not (out / "expert.json").exists()
@@ -83,6 +83,9 @@ def test_finished_run_is_not_trained_again(tmp_path, monkeypatch):
     monkeypatch.setattr(TRPO, "learn", no_learning)
     train_expert("CartPole-v1", tmp_path / "e", tmp_path / "r", n_timesteps=1024, progress_bar=False)
     assert (first / "mode0.zip").read_bytes() == saved
+    monkeypatch.undo()
+    longer = train_expert("CartPole-v1", tmp_path / "e", tmp_path / "r", n_timesteps=2048, progress_bar=False)
+    assert load_expert(longer).model.num_timesteps == 2048  # a larger budget continues the finished run
 
 
 def _tiny_model(env_id, seed):

@@ -74,9 +74,10 @@ class ModeRun:
         checkpoint = self.directory / pointer.read_text().strip()
         return checkpoint if (checkpoint / "model.zip").is_file() else None
 
-    @property
-    def done(self) -> bool:
-        return (self.directory / "done.json").is_file()
+    def done_steps(self) -> int:
+        """Env steps of the finished run (0 while it is unfinished)."""
+        marker = self.directory / "done.json"
+        return int(json.loads(marker.read_text())["num_timesteps"]) if marker.is_file() else 0
 
     def save_checkpoint(self, model) -> Path:
         checkpoint = self.directory / f"ckpt-{model.num_timesteps:09d}"
@@ -107,8 +108,8 @@ def train_mode(task: Task, mode_index: int, run: ModeRun, n_timesteps: int, seed
     """Train (or resume, or skip when done) one mode's TRPO expert; returns the run's last checkpoint."""
     from sb3_contrib import TRPO
 
-    if run.done and run.latest is not None:
-        return run.latest
+    if run.latest is not None and run.done_steps() >= n_timesteps:
+        return run.latest  # finished; a larger budget than before resumes from the last checkpoint
     algo_kwargs, n_envs, normalize_kwargs, _ = trpo_config(task)
     venv = _make_venv(task.env_id, task.modes[mode_index].env_kwargs, n_envs, seed, normalize_kwargs)
     latest = run.latest
