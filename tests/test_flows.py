@@ -308,7 +308,7 @@ def test_cli_train_evaluate_info(tmp_path):
     assert train.returncode == 0, train.stderr
     info = subprocess.run([*cli, "info", str(out)], capture_output=True, text=True, check=True)
     meta = json.loads(info.stdout)
-    assert meta["env_id"] == "CartPole-v1" and meta["n_trajectories"] == 2 and meta["architecture"]["dim"] == 4
+    assert meta["extra"] == {"env_id": "CartPole-v1", "n_trajectories": 2} and meta["architecture"]["dim"] == 4
     evaluate = subprocess.run([*cli, "evaluate", str(out), "--env", "CartPole-v1", "--n-test", "50",
                                "--emd-points", "200"], capture_output=True, text=True)
     assert evaluate.returncode == 0, evaluate.stderr

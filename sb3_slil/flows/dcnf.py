@@ -62,6 +62,8 @@ class DCNF:
         self.history: List[Dict[str, float]] = []
         self.training_summary: Dict[str, Any] = {}
         self.calibration: Optional[Dict[str, float]] = None
+        #: what the flow was trained on (env id, number of trajectories, ...): saved under "extra" in the zip
+        self.extra_metadata: Dict[str, Any] = {}
         self.last_nfe = 0
 
     # ----------------------------------------------------------------------------------------------- inputs

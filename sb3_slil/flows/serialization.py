@@ -53,7 +53,7 @@ def _tensors(flow) -> Dict[str, torch.Tensor]:
     return tensors
 
 
-def save_flow(flow, path: Union[str, Path], extra: Dict = None) -> None:
+def save_flow(flow, path: Union[str, Path]) -> None:
     weights = save_safetensors(_tensors(flow))
     metadata = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "variant": flow.variant,
@@ -65,7 +65,7 @@ def save_flow(flow, path: Union[str, Path], extra: Dict = None) -> None:
         "checksums": {WEIGHTS: hashlib.sha256(weights).hexdigest()},
         "library_versions": _library_versions(), "training": flow.training_summary,
         "calibration": flow.calibration,
-        **(extra or getattr(flow, "extra_metadata", {}) or {}),
+        "extra": flow.extra_metadata,
     }
     with atomic_path(path, suffix=".zip") as tmp:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
@@ -153,6 +153,7 @@ def load_flow(path: Union[str, Path], device="auto"):
     flow.mean, flow.std = tensors["standardization.mean"].clone(), tensors["standardization.std"].clone()
     flow.training_summary = metadata.get("training", {})
     flow.calibration = metadata.get("calibration")
+    flow.extra_metadata = metadata.get("extra") or {}
     flow.metadata = metadata
     from stable_baselines3.common.utils import get_device
 

@@ -7,7 +7,7 @@ light: gymnasium imports it on ``import gymnasium``, so it imports neither torch
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Tuple
 
 from sb3_slil.common.paths import slug
@@ -35,7 +35,6 @@ class Task:
     zoo_hyperparams: Optional[str] = None
     #: expert training budget in env steps (per mode); None means RL-Zoo's n_timesteps
     n_timesteps: Optional[int] = None
-    extra: Dict[str, Any] = field(default_factory=dict)
 
     @property
     def multimodal(self) -> bool:
