@@ -81,7 +81,7 @@ def run_slil(env_id: str, seed: int, timesteps: int, eval_every: int, n_eval: in
 
 def run_bc(env_id: str, seed: int, n_eval: int, epochs: int) -> None:
     from imitation.algorithms import bc
-    from imitation.data import rollout
+    from imitation.data import rollout, types
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     from sb3_slil.experts import load_demonstrations
@@ -91,7 +91,12 @@ def run_bc(env_id: str, seed: int, n_eval: int, epochs: int) -> None:
     transitions = rollout.flatten_trajectories(trajectories)
     order = rng.permutation(len(transitions))
     cut = int(0.7 * len(order))
-    train, val = transitions[order[:cut]], transitions[order[cut:]]
+    def subset(index):  # imitation's Transitions index by int or slice only
+        return types.Transitions(obs=transitions.obs[index], acts=transitions.acts[index],
+                                 infos=transitions.infos[index], next_obs=transitions.next_obs[index],
+                                 dones=transitions.dones[index])
+
+    train, val = subset(order[:cut]), subset(order[cut:])
     import gymnasium as gym
 
     env = gym.make(env_id)
