@@ -137,8 +137,8 @@ def report(rows) -> None:
         return
     fig, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 3.8), squeeze=False)
     lines = ["![scaled return](first_result.png)", "",
-             "| task | algo | seeds | scaled return (final) | mean episode length | expert episode length |",
-             "|---|---|---:|---:|---:|---:|"]
+             "| task | algo | seeds | env steps (last evaluation) | scaled return there | mean episode length | "
+             "expert episode length |", "|---|---|---:|---:|---:|---:|---:|"]
     for ax, env_id in zip(axes[0], envs, strict=True):
         slil = [r for r in rows if r["env_id"] == env_id and r["algo"] == "SLIL"]
         steps = sorted({int(r["env_steps"]) for r in slil})
@@ -161,7 +161,8 @@ def report(rows) -> None:
             last = max(int(r["env_steps"]) for r in subset)
             final = [r for r in subset if int(r["env_steps"]) == last]
             scores = [float(r["scaled_return"]) for r in final]
-            lines.append(f"| {env_id} | {algo} | {len(final)} | {np.mean(scores):.2f} ± {np.std(scores):.2f} | "
+            lines.append(f"| {env_id} | {algo} | {len(final)} | {last:,} | "
+                         f"{np.mean(scores):.2f} ± {np.std(scores):.2f} | "
                          f"{np.mean([float(r['mean_length']) for r in final]):.0f} | {expert_length:.0f} |")
     fig.tight_layout()
     fig.savefig(PLOT, dpi=120)
