@@ -65,6 +65,21 @@ def _stats(rows, env_id, variant, key):
     return np.array(means), np.array(stds)
 
 
+def _table(rows, envs, key: str, digits: int, paper=None) -> list:
+    """A markdown table of mean ± std over seeds of ``key``, one row per (task, variant), optionally '/ paper'."""
+    lines = ["| task | variant | " + " | ".join(f"{n} traj." for n in TRAJECTORIES) + " |",
+             "|---|---|" + "---:|" * len(TRAJECTORIES)]
+    for env_id in envs:
+        for variant in VARIANTS:
+            mean, std = _stats(rows, env_id, variant, key)
+            cells = ["—" if np.isnan(m) else f"{m:.{digits}f} ± {s:.{digits}f}"
+                     for m, s in zip(mean, std, strict=True)]
+            if paper is not None:
+                cells = [f"{c} / {p}" for c, p in zip(cells, paper[(env_id, variant)], strict=True)]
+            lines.append(f"| {env_id} | {LABELS[variant]} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def report(rows) -> None:
     import matplotlib
 
@@ -88,14 +103,7 @@ def report(rows) -> None:
     seeds = sorted({int(r["seed"]) for r in rows})
     lines = ["![test log-likelihood](density_fig9.png)", "",
              "Test log-likelihood of held-out expert states (Fig. 9), mean ± std over seeds "
-             f"{', '.join(map(str, seeds))}:", "",
-             "| task | variant | " + " | ".join(f"{n} traj." for n in TRAJECTORIES) + " |",
-             "|---|---|" + "---:|" * len(TRAJECTORIES)]
-    for env_id in envs:
-        for variant in VARIANTS:
-            mean, std = _stats(rows, env_id, variant, "test_log_prob")
-            lines.append(f"| {env_id} | {LABELS[variant]} | " + " | ".join(
-                "—" if np.isnan(m) else f"{m:.2f} ± {s:.2f}" for m, s in zip(mean, std, strict=True)) + " |")
+             f"{', '.join(map(str, seeds))}:", "", *_table(rows, envs, "test_log_prob", 2)]
     from sb3_slil.metrics import gaussian_emd_floor
 
     floors = {e: gaussian_emd_floor(11 if e.startswith("Hopper") else 17) for e in envs}
@@ -104,23 +112,9 @@ def report(rows) -> None:
               "with this estimator: " + ", ".join(f"{e} {f:.2f}" for e, f in floors.items()) + ". The paper's "
               "DCNF numbers are below that floor, so it must have measured EMD differently (its text does not "
               "say how); the per-dimension view further down does not depend on the dimension that way.", "",
-              "| task | variant | " + " | ".join(f"{n} traj." for n in TRAJECTORIES) + " |",
-              "|---|---|" + "---:|" * len(TRAJECTORIES)]
-    for env_id in envs:
-        for variant in VARIANTS:
-            mean, std = _stats(rows, env_id, variant, "latent_emd")
-            paper = PAPER_EMD[(env_id, variant)]
-            lines.append(f"| {env_id} | {LABELS[variant]} | " + " | ".join(
-                ("—" if np.isnan(m) else f"{m:.2f} ± {s:.2f}") + f" / {p}"
-                for m, s, p in zip(mean, std, paper, strict=True)) + " |")
-    lines += ["", "Per-dimension latent EMD (mean over dimensions of the exact 1-D EMD to N(0, 1), 20000 points):",
-              "", "| task | variant | " + " | ".join(f"{n} traj." for n in TRAJECTORIES) + " |",
-              "|---|---|" + "---:|" * len(TRAJECTORIES)]
-    for env_id in envs:
-        for variant in VARIANTS:
-            mean, std = _stats(rows, env_id, variant, "marginal_latent_emd")
-            lines.append(f"| {env_id} | {LABELS[variant]} | " + " | ".join(
-                "—" if np.isnan(m) else f"{m:.3f} ± {s:.3f}" for m, s in zip(mean, std, strict=True)) + " |")
+              *_table(rows, envs, "latent_emd", 2, PAPER_EMD),
+              "", "Per-dimension latent EMD (mean over dimensions of the exact 1-D EMD to N(0, 1), 20000 points):",
+              "", *_table(rows, envs, "marginal_latent_emd", 3)]
     lines += ["", "Each run: the first N bundled training trajectories, the package's DCNF defaults "
               f"({rows[0]['iterations']} iterations, batch 512), the variant's noise only differing; 50 "
               "held-out trajectories; EMD on 2000 points a side (exact, POT). Raw rows: "
