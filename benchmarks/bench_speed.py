@@ -1,11 +1,19 @@
 """SLIL against PPO, same hyperparameters, same run (SLIL issue, "Speed").
 
-Trains PPO and SLIL on Walker2d-v4 (n_steps 512, batch 64, 10 epochs, one env, VecNormalize on observations),
-alternating ``--repeats`` times so both see the same machine load, and reports env-steps/s.  SLIL's rate counts
-only the iterations that step the env (λ = 2: every second iteration; the BC-only ones in between spend no env
-steps and are timed separately), and the share of that time spent scoring states with the flow.
+Trains PPO and SLIL on Walker2d-v4 (n_steps 512, batch 64, 10 epochs, one env, VecNormalize on observations)
+and reports env-steps/s.  The two models are built side by side and take turns, ``--chunk`` env-stepping
+iterations each, so that the machine's speed drifting (this is a shared VM: PPO alone varies by ±15% from one
+minute to the next) hits both alike.  SLIL's rate counts only the iterations that step the env (λ = 2: every
+second iteration; the BC-only ones in between spend no env steps and are timed separately), and the share of
+that time spent scoring states with the flow.
 
-    python benchmarks/bench_speed.py [--env Walker2d-v4] [--iterations 20] [--repeats 2] [--threads 1]
+MuJoCo's step time depends on what the policy does (a walker on its feet has ground contacts to solve; a random
+one falling over has few), and SLIL's policy imitates the expert from the first iterations on.  So the time
+spent inside the simulator itself (the innermost VecEnv's ``step_wait``) is measured for both, and the table
+also gives SLIL's rate had its env steps cost what PPO's did: the algorithm's own overhead, separated from the
+simulator's.
+
+    python benchmarks/bench_speed.py [--env Walker2d-v4] [--iterations 20] [--chunk 2] [--repeats 2]
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ import torch
 from common import RESULTS_DIR, append_row, command_line, write_section
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import VecNormalize
+from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
 
 from sb3_slil import SLIL
 
@@ -27,7 +35,7 @@ HYPERPARAMS = dict(n_steps=512, batch_size=64, n_epochs=10, verbose=0, device="c
 
 
 class _Timer:
-    """Wraps a bound method and adds its wall time to ``self.total`` (and to a per-call list)."""
+    """Wraps a bound method and keeps the wall time of each call."""
 
     def __init__(self, owner, name):
         self.original = getattr(owner, name)
@@ -42,73 +50,112 @@ class _Timer:
             self.calls.append(time.perf_counter() - started)
 
 
-def run_ppo(env_id: str, steps: int, seed: int) -> dict:
-    model = PPO("MlpPolicy", VecNormalize(make_vec_env(env_id, n_envs=1, seed=seed), norm_reward=False),
-                seed=seed, **HYPERPARAMS)
-    started = time.perf_counter()
-    model.learn(steps)
-    wall = time.perf_counter() - started
-    return {"algo": "PPO", "env_steps": model.num_timesteps, "wall_s": wall, "env_step_wall_s": wall,
-            "steps_per_s": model.num_timesteps / wall, "scoring_share": 0.0, "bc_only_wall_s": 0.0}
+class _Timed:
+    """One model with timers on its iteration's phases; ``gates`` notes, per iteration, whether it stepped."""
+
+    def __init__(self, model):
+        self.model = model
+        self.gates = []
+        self.collect, self.train = _Timer(model, "collect_rollouts"), _Timer(model, "train")
+        inner = model.env
+        while isinstance(inner, VecEnvWrapper):  # the innermost VecEnv: the simulator (and Monitor) only
+            inner = inner.venv
+        self.simulator = _Timer(inner, "step_wait")
+        wrapper = getattr(model, "reward_wrapper", None)
+        self.scoring = _Timer(wrapper, "reward_fn") if wrapper is not None else None
+        timed_collect = self.collect.original
+
+        def collect_and_note_gate(*args, **kwargs):
+            result = timed_collect(*args, **kwargs)
+            self.gates.append(getattr(model, "_gate_open", True))
+            return result
+
+        self.collect.original = collect_and_note_gate
+
+    def learn(self, env_steps: int) -> None:
+        self.model.learn(env_steps, reset_num_timesteps=False)  # SB3 counts on from num_timesteps
+
+    def result(self, algo: str) -> dict:
+        gates = np.array(self.gates[: len(self.train.calls)], dtype=bool)
+        collect_t = np.array(self.collect.calls[: len(gates)])
+        train_t = np.array(self.train.calls[: len(gates)])
+        open_wall = float((collect_t + train_t)[gates].sum())
+        scoring = sum(self.scoring.calls) if self.scoring is not None else 0.0
+        return {"algo": algo, "env_steps": self.model.num_timesteps, "env_step_wall_s": open_wall,
+                "steps_per_s": self.model.num_timesteps / open_wall, "scoring_share": scoring / open_wall,
+                "bc_only_wall_s": float((collect_t + train_t)[~gates].sum()),
+                "simulator_s": sum(self.simulator.calls), "collect_s": float(collect_t[gates].sum()),
+                "scoring_s": scoring, "update_s": float(train_t[gates].sum())}
 
 
-def run_slil(env_id: str, steps: int, seed: int) -> dict:
-    model = SLIL("MlpPolicy", VecNormalize(make_vec_env(env_id, n_envs=1, seed=seed), norm_reward=False),
-                 seed=seed, lambda_gate=2, **HYPERPARAMS)
-    collect, train = _Timer(model, "collect_rollouts"), _Timer(model, "train")
-    scoring = _Timer(model.reward_wrapper, "reward_fn")
-    gates = []
-    original_collect = collect.original
+def run_pair(env_id: str, iterations: int, chunk: int, seed: int) -> list:
+    def venv():
+        return VecNormalize(make_vec_env(env_id, n_envs=1, seed=seed), norm_reward=False)
 
-    def collect_and_note_gate(*args, **kwargs):
-        result = original_collect(*args, **kwargs)
-        gates.append(model._gate_open)
-        return result
-
-    collect.original = collect_and_note_gate
-    started = time.perf_counter()
-    model.learn(steps)
-    wall = time.perf_counter() - started
-    gates = np.array(gates[: len(train.calls)])
-    collect_t, train_t = np.array(collect.calls[: len(gates)]), np.array(train.calls[: len(gates)])
-    open_wall = float((collect_t + train_t)[gates].sum())
-    closed_wall = float((collect_t + train_t)[~gates].sum())
-    return {"algo": "SLIL", "env_steps": model.num_timesteps, "wall_s": wall, "env_step_wall_s": open_wall,
-            "steps_per_s": model.num_timesteps / open_wall, "scoring_share": sum(scoring.calls) / open_wall,
-            "bc_only_wall_s": closed_wall}
+    ppo = _Timed(PPO("MlpPolicy", venv(), seed=seed, **HYPERPARAMS))
+    slil = _Timed(SLIL("MlpPolicy", venv(), seed=seed, lambda_gate=2, **HYPERPARAMS))
+    for _ in range(0, iterations, chunk):
+        for timed in (ppo, slil):
+            timed.learn(chunk * HYPERPARAMS["n_steps"])
+    return [ppo.result("PPO"), slil.result("SLIL")]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="Walker2d-v4")
-    parser.add_argument("--iterations", type=int, default=20, help="env-stepping iterations per run")
-    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--iterations", type=int, default=20, help="env-stepping iterations per model and repeat")
+    parser.add_argument("--chunk", type=int, default=2, help="env-stepping iterations per turn")
+    parser.add_argument("--repeats", type=int, default=2, help="model pairs, seeds 0, 1, ...")
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    steps = args.iterations * HYPERPARAMS["n_steps"]
     results = []
     for repeat in range(args.repeats):
-        for run in (run_ppo, run_slil):
-            result = run(args.env, steps, seed=repeat)
-            result.update(env_id=args.env, repeat=repeat, threads=args.threads, command=command_line())
+        for result in run_pair(args.env, args.iterations, args.chunk, seed=repeat):
+            result.update(env_id=args.env, repeat=repeat, threads=args.threads, chunk=args.chunk,
+                          command=command_line())
             append_row(CSV, {k: (round(v, 4) if isinstance(v, float) else v) for k, v in result.items()})
             results.append(result)
-            print(result)
-    ppo = np.mean([r["steps_per_s"] for r in results if r["algo"] == "PPO"])
+            print({k: result[k] for k in ("algo", "repeat", "steps_per_s", "simulator_s", "update_s")})
+    ppo_rows = [r for r in results if r["algo"] == "PPO"]
     slil_rows = [r for r in results if r["algo"] == "SLIL"]
+    ppo = np.mean([r["steps_per_s"] for r in ppo_rows])
     slil = np.mean([r["steps_per_s"] for r in slil_rows])
-    share = np.mean([r["scoring_share"] for r in slil_rows])
-    bc_only = np.mean([r["bc_only_wall_s"] for r in slil_rows])
+    ratios = [s["steps_per_s"] / p["steps_per_s"] for p, s in zip(ppo_rows, slil_rows, strict=True)]
+    # SLIL's rate had each of its env steps cost the simulator what PPO's did, in the same pair
+    equal_sim = [s["env_steps"] / (s["env_step_wall_s"] - s["simulator_s"] + p["simulator_s"] / p["env_steps"]
+                                   * s["env_steps"]) for p, s in zip(ppo_rows, slil_rows, strict=True)]
+    equal_ratios = [e / p["steps_per_s"] for p, e in zip(ppo_rows, equal_sim, strict=True)]
+
+    def ms_per_iteration(rows, key):
+        return np.mean([1000 * r[key] / (r["env_steps"] / HYPERPARAMS["n_steps"]) for r in rows])
+
+    def breakdown(name, rows):
+        simulator, collect = ms_per_iteration(rows, "simulator_s"), ms_per_iteration(rows, "collect_s")
+        scoring, update = ms_per_iteration(rows, "scoring_s"), ms_per_iteration(rows, "update_s")
+        return (f"| {name} | {simulator:.0f} | {collect - simulator - scoring:.0f} | {scoring:.0f} | "
+                f"{update:.0f} | {collect + update:.0f} |")
+
     write_section("bench_speed", "Training speed: SLIL against PPO (SLIL issue)", [
         f"{args.env}, n_steps 512, batch 64, 10 epochs, one env, {args.iterations} env-stepping iterations per "
-        f"run ({steps} env steps), {args.repeats} alternating repeats, {args.threads} torch thread(s).", "",
-        "| | env steps/s | ratio to PPO |", "|---|---:|---:|",
+        f"model ({args.iterations * HYPERPARAMS['n_steps']} env steps), the two models taking turns every "
+        f"{args.chunk} iterations; {args.repeats} model pairs (seeds 0-{args.repeats - 1}); "
+        f"{args.threads} torch thread(s).", "",
+        "| | env steps/s | ratio to PPO (mean of pairs, min-max) |", "|---|---:|---:|",
         f"| PPO | {ppo:,.0f} | 1.00 |",
-        f"| SLIL (λ = 2; iterations that step the env) | {slil:,.0f} | {slil / ppo:.2f} |", "",
-        f"Share of SLIL's env-stepping time spent scoring states with the flow: {100 * share:.1f}% (one batched "
-        f"solve per rollout). The BC-only iterations in between took {bc_only:.1f} s per run in all and spend no "
-        "env steps. Raw rows: `benchmarks/results/bench_speed.csv`.",
+        f"| SLIL (λ = 2; iterations that step the env) | {slil:,.0f} | {np.mean(ratios):.2f} "
+        f"({min(ratios):.2f}-{max(ratios):.2f}) |",
+        f"| SLIL, had its env steps cost the simulator what PPO's did | {np.mean(equal_sim):,.0f} | "
+        f"{np.mean(equal_ratios):.2f} ({min(equal_ratios):.2f}-{max(equal_ratios):.2f}) |", "",
+        "Where an env-stepping iteration's time goes (ms per iteration of 512 env steps):", "",
+        "| | simulator (MuJoCo + Monitor) | policy, wrappers, buffer | scoring states | update (PPO epochs; "
+        "SLIL: with the BC term) | total |", "|---|---:|---:|---:|---:|---:|",
+        breakdown("PPO", ppo_rows), breakdown("SLIL", slil_rows), "",
+        f"Share of SLIL's env-stepping time spent scoring states with the flow: "
+        f"{100 * np.mean([r['scoring_share'] for r in slil_rows]):.1f}% (one batched solve per rollout). The "
+        f"BC-only iterations in between took {np.mean([r['bc_only_wall_s'] for r in slil_rows]):.1f} s per model "
+        "in all and spend no env steps. SLIL's BC term rides in PPO's minibatches (one forward and backward pass "
+        "for both terms). Raw rows: `benchmarks/results/bench_speed.csv`.",
     ])
 
 

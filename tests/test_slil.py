@@ -104,6 +104,52 @@ def test_bc_term_lowers_expert_nll(cartpole):
     assert model.expert_nll() < before - 0.2
 
 
+@pytest.mark.parametrize("env_name", ["cartpole", "reacher"])
+def test_open_gate_minibatch_gradient_is_ppo_loss_plus_bc_term(env_name, request):
+    """With the gate open, a PPO minibatch's gradient is that of PPO's loss + bc_coef · NLL of expert actions."""
+    demos, flow = request.getfixturevalue(env_name)
+    env_id = "CartPole-v1" if env_name == "cartpole" else "sb3_slil/Reacher1-v0"
+    model = SLIL("MlpPolicy", env_id, demonstrations=demos, flow=flow, bc_coef=0.7, **TINY)
+    model.set_logger(Logger(None, []))
+    rng = np.random.default_rng(0)
+    obs = torch.as_tensor(rng.normal(size=(16, *model.observation_space.shape)), dtype=torch.float32)
+    actions = torch.as_tensor(np.array([model.action_space.sample() for _ in range(16)]))
+
+    def ppo_like_loss(values, log_prob, entropy):  # stands in for PPO's loss: any function of the three
+        return (values.flatten() ** 2).mean() - (log_prob * torch.linspace(-1, 1, len(log_prob))).mean() \
+            - entropy.mean()
+
+    def gradient(fused: bool):
+        model.policy.zero_grad()
+        np.random.seed(3)  # numpy draws in order: the first minibatch's expert pairs are the first batch_size
+        if fused:
+            with model._bc_in_ppo_minibatches():
+                loss = ppo_like_loss(*model.policy.evaluate_actions(obs, actions))
+        else:
+            index = np.random.randint(0, len(model._expert_obs), size=model.batch_size)
+            expert_obs, expert_acts = model._expert_batch(index)
+            _, expert_log_prob, _ = model.policy.evaluate_actions(expert_obs, expert_acts)
+            loss = ppo_like_loss(*model.policy.evaluate_actions(obs, actions)) \
+                - model.bc_coef * expert_log_prob.mean()
+        loss.backward()
+        return [p.grad.clone() for p in model.policy.parameters() if p.grad is not None]
+
+    for fused, reference in zip(gradient(True), gradient(False), strict=True):
+        torch.testing.assert_close(fused, reference, rtol=1e-5, atol=1e-6)
+    assert "evaluate_actions" not in vars(model.policy)  # the policy's own method again after training
+
+
+def test_open_gate_iteration_logs_bc_loss_and_trains(cartpole):
+    demos, flow = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=1, **TINY)
+    recorder = _Recorder()
+    model.set_logger(Logger(None, [recorder]))
+    model.learn(128)  # train()'s keys are dumped with the next iteration's
+    row = next(row for row in recorder.rows if "train/gate_open" in row)
+    assert row["train/gate_open"] == 1 and np.isfinite(row["train/bc_loss"]) and "train/bc_steps" not in row
+    assert "evaluate_actions" not in vars(model.policy)
+
+
 def test_box_actions_and_vecnormalize_view_of_expert_states(reacher):
     demos, flow = reacher
     venv = VecNormalize(make_vec_env("sb3_slil/Reacher1-v0", n_envs=2, seed=0))

@@ -9,12 +9,13 @@ Each iteration i trains the policy on
 The first term is behaviour cloning on the expert pairs, every iteration.  The second is PPO on the density
 reward of a pretrained flow (calibrated, see :mod:`sb3_slil.wrappers`), only in iterations with i mod λ == 0;
 an iteration whose gate is closed collects no rollout, spends no environment steps and trains on BC alone.
-Within an open iteration the two terms are taken in turn with the policy's one optimizer: PPO's epochs first,
-then the BC steps.
+Within an open iteration the two terms form one objective: every PPO minibatch step also carries the BC term on
+as many expert pairs (:meth:`SLIL._bc_in_ppo_minibatches`), so one gradient step follows the sum of Eq. 4.
 """
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 from pathlib import Path
 from typing import Any, ClassVar, Dict, List, Optional, Sequence, Type, TypeVar, Union
@@ -52,9 +53,10 @@ class SLIL(PPO):
     :param flow: a ``DCNF``, a flow zip, or an env id (its pretrained flow); default: the env's id.
     :param lambda_gate: λ of Eq. 4: the density reward (and an env rollout) in iterations i with i mod λ == 0.
     :param bc_coef: weight of the BC term.
-    :param bc_batch_size: expert pairs per BC gradient step.
-    :param bc_steps: BC gradient steps per iteration; default: enough for BC to see as many expert pairs as PPO's
-        epochs draw from a rollout (``n_epochs × n_steps × n_envs / bc_batch_size``).
+    :param bc_batch_size: expert pairs per BC gradient step in an iteration whose gate is closed (BC alone).  With
+        the gate open, each PPO minibatch carries the BC term on ``batch_size`` expert pairs instead.
+    :param bc_steps: BC gradient steps in an iteration whose gate is closed; default: enough for BC to see as many
+        expert pairs as PPO's epochs draw from a rollout (``n_epochs × n_steps × n_envs / bc_batch_size``).
     :param n_demonstrations: use only the first N trajectories.
     :param reward_min: lower clip of the density reward (far-off states).
     :param reward_max: upper clip of the density reward.
@@ -183,10 +185,54 @@ class SLIL(PPO):
     def train(self) -> None:
         self.logger.record("train/gate_open", int(self._gate_open))
         if self._gate_open:
-            super().train()  # PPO on the density reward: the second term of Eq. 4
+            with self._bc_in_ppo_minibatches():
+                super().train()  # PPO on the density reward (second term of Eq. 4) plus the BC term
         else:
             self._update_learning_rate(self.policy.optimizer)
-        self._train_bc()
+            self._train_bc()
+        self.logger.record("train/slil_iteration", self.slil_iteration)
+
+    @contextlib.contextmanager
+    def _bc_in_ppo_minibatches(self):
+        """Within PPO.train, make each minibatch's gradient that of PPO's loss + bc_coef · NLL of expert actions.
+
+        PPO.train evaluates each minibatch with one ``policy.evaluate_actions`` call and back-propagates its loss.
+        Here that call evaluates the minibatch and ``batch_size`` expert pairs in one forward pass and returns
+        PPO's part; a hook on the joint log-probabilities adds the BC term's gradient (−bc_coef / n per expert
+        pair) in PPO's own backward pass.  So both terms share one forward, one backward, one gradient clip and
+        one optimizer step — without a copy of PPO.train, and much cheaper on a CPU than separate BC steps.
+        """
+        # Every minibatch's expert pairs drawn, gathered and normalized up front: per-call work is what costs on a
+        # CPU.  (VecNormalize's statistics do not change during train().)
+        n_minibatches = self.n_epochs * -(-self.n_steps * self.n_envs // self.batch_size)
+        index = np.random.randint(0, len(self._expert_obs), size=n_minibatches * self.batch_size)
+        expert_obs, expert_acts = self._expert_batch(index)
+        batches_obs = expert_obs.reshape(n_minibatches, self.batch_size, *expert_obs.shape[1:])
+        batches_acts = expert_acts.reshape(n_minibatches, self.batch_size, *expert_acts.shape[1:])
+        evaluate = self.policy.evaluate_actions
+        bc_grads: Dict[int, th.Tensor] = {}  # d(bc_coef · NLL)/d log π for a joint batch of n + batch_size
+        losses: List[th.Tensor] = []
+
+        def evaluate_with_bc(obs: th.Tensor, actions: th.Tensor):
+            n, k = len(obs), len(losses) % n_minibatches
+            values, log_prob, entropy = evaluate(th.cat([obs, batches_obs[k]]),
+                                                 th.cat([actions.to(expert_acts.dtype), batches_acts[k]]))
+            if log_prob.requires_grad:
+                if n not in bc_grads:
+                    bc_grads[n] = th.zeros_like(log_prob)
+                    bc_grads[n][n:] = -self.bc_coef / self.batch_size
+                bc_grad = bc_grads[n]
+                log_prob.register_hook(lambda grad: grad + bc_grad)
+            losses.append(log_prob[n:].detach().mean())
+            return values[:n], log_prob[:n], None if entropy is None else entropy[:n]
+
+        self.policy.evaluate_actions = evaluate_with_bc
+        try:
+            yield
+        finally:
+            del self.policy.evaluate_actions  # the class's method again
+        self.logger.record("train/bc_loss", -self.bc_coef * float(th.stack(losses).mean()) if losses else
+                           float("nan"))
 
     def _expert_batch(self, index: np.ndarray):
         obs = self._expert_obs[index]
@@ -221,7 +267,6 @@ class SLIL(PPO):
             losses.append(loss.item())
         self.logger.record("train/bc_loss", float(np.mean(losses)) if losses else float("nan"))
         self.logger.record("train/bc_steps", steps)
-        self.logger.record("train/slil_iteration", self.slil_iteration)
 
     def expert_nll(self) -> float:
         """Mean −log π(a_E | s_E) over all expert pairs (how well the policy clones the expert)."""
