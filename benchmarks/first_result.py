@@ -15,11 +15,12 @@ rerun resumes from there.  Then it draws ``results/first_result.png`` and writes
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import torch
-from common import RESULTS_DIR, append_row, read_rows, write_section
+from common import RESULTS_DIR, append_row, code_version, read_rows, write_section
 
 CSV = RESULTS_DIR / "first_result.csv"
 PLOT = RESULTS_DIR / "first_result.png"
@@ -75,7 +76,7 @@ def run_slil(env_id: str, seed: int, timesteps: int, eval_every: int, n_eval: in
             append_row(CSV, {"env_id": env_id, "algo": "SLIL", "seed": seed, "env_steps": model.num_timesteps,
                              "mean_return": round(result["mean"], 2), "scaled_return": round(_scaled(
                                  env_id, result["mean"]), 4), "mean_length": result["mean_length"],
-                             "eval_episodes": n_eval})
+                             "eval_episodes": n_eval, "code": code_version()})
         run.save_checkpoint(model)
 
 
@@ -121,10 +122,10 @@ def run_bc(env_id: str, seed: int, n_eval: int, epochs: int) -> None:
     append_row(CSV, {"env_id": env_id, "algo": "BC", "seed": seed, "env_steps": 0,
                      "mean_return": round(result["mean"], 2),
                      "scaled_return": round(_scaled(env_id, result["mean"]), 4),
-                     "mean_length": result["mean_length"], "eval_episodes": n_eval})
+                     "mean_length": result["mean_length"], "eval_episodes": n_eval, "code": code_version()})
 
 
-def report(rows) -> None:
+def report(rows, tail_evals: int = 5) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -137,8 +138,10 @@ def report(rows) -> None:
         return
     fig, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 3.8), squeeze=False)
     lines = ["![scaled return](first_result.png)", "",
-             "| task | algo | seeds | env steps (last evaluation) | scaled return there | mean episode length | "
-             "expert episode length |", "|---|---|---:|---:|---:|---:|---:|"]
+             "| task | algo | seeds | env steps reached, per seed | scaled return (mean of each seed's last "
+             f"{tail_evals} evaluations; mean ± std over seeds) | mean episode length there | "
+             "expert episode length |",
+             "|---|---|---:|---:|---:|---:|---:|"]
     for ax, env_id in zip(axes[0], envs, strict=True):
         slil = [r for r in rows if r["env_id"] == env_id and r["algo"] == "SLIL"]
         steps = sorted({int(r["env_steps"]) for r in slil})
@@ -158,17 +161,25 @@ def report(rows) -> None:
         for algo, subset in (("SLIL", slil), ("BC", bc_rows)):
             if not subset:
                 continue
-            last = max(int(r["env_steps"]) for r in subset)
-            final = [r for r in subset if int(r["env_steps"]) == last]
-            scores = [float(r["scaled_return"]) for r in final]
-            lines.append(f"| {env_id} | {algo} | {len(final)} | {last:,} | "
-                         f"{np.mean(scores):.2f} ± {np.std(scores):.2f} | "
-                         f"{np.mean([float(r['mean_length']) for r in final]):.0f} | {expert_length:.0f} |")
+            by_seed = {}
+            for r in subset:
+                by_seed.setdefault(int(r["seed"]), []).append(r)
+            # each seed's last `tail` evaluations (SLIL: the last 250k steps; a single row for BC)
+            tail = [sorted(rows_, key=lambda r: int(r["env_steps"]))[-tail_evals:] for rows_ in by_seed.values()]
+            scores = [np.mean([float(r["scaled_return"]) for r in t]) for t in tail]
+            lengths = [np.mean([float(r["mean_length"]) for r in t]) for t in tail]
+            reached = ", ".join(f"{int(t[-1]['env_steps']):,}" for t in tail) if algo == "SLIL" else "–"
+            lines.append(f"| {env_id} | {algo} | {len(tail)} | {reached} | {np.mean(scores):.2f} ± "
+                         f"{np.std(scores):.2f} | {np.mean(lengths):.0f} | {expert_length:.0f} |")
     fig.tight_layout()
     fig.savefig(PLOT, dpi=120)
-    lines += ["", "Scaled return: expert 1, uniform random 0 (bundled expert statistics). SLIL: "
-              "`hyperparams/slil.yml`, 25 bundled demonstrations, pretrained flow; BC: `imitation` BC, same "
-              "network, 70/30 split, best validation epoch. Raw rows: `benchmarks/results/first_result.csv`."]
+    lines += ["", "The rows come from `python benchmarks/first_result.py` (resumable; `--report-only` redraws "
+              "this section from them). Scaled return: expert 1, uniform random 0 (bundled expert statistics). "
+              "SLIL: `hyperparams/slil.yml`, 25 bundled demonstrations, pretrained flow; BC: `imitation` BC, same "
+              "network, 70/30 split, best validation epoch. Raw rows: `benchmarks/results/first_result.csv`; "
+              "its `code` column is the commit each row was made with: "
+              + ", ".join(f"`{code}` ({n} rows)" for code, n in sorted(Counter(
+                  r.get("code") or "unknown" for r in rows).items())) + "."]
     write_section("first_result", "First result: SLIL against BC (SLIL issue)", lines)
 
 
