@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import datetime as dt
+import functools
 import io
 import os
 import platform
@@ -27,9 +28,11 @@ def command_line() -> str:
     return " ".join(["python", shlex.quote(str(script)), *map(shlex.quote, sys.argv[1:])])
 
 
+@functools.lru_cache(maxsize=None)
 def code_version() -> str:
-    """The commit the benchmark runs (``+dirty`` with uncommitted changes), so rows from resumed runs can be told
-    apart when the code changed in between."""
+    """The commit the benchmark runs (``+dirty`` with uncommitted changes to sb3_slil/), so rows from resumed runs
+    can be told apart when the code changed in between.  Cached: the first call, at start-up, is the code that
+    was imported."""
     import subprocess
 
     root = Path(__file__).resolve().parent.parent

@@ -195,6 +195,7 @@ def main() -> None:
     parser.add_argument("--report-only", action="store_true")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    code_version()  # fixed now: the code this process imported, whatever is committed while it runs
     if not args.report_only:
         rows = read_rows(CSV)
         for env_id in args.env or ["Walker2d-v4", "Hopper-v4"]:
