@@ -143,34 +143,38 @@ def report(rows, tail_evals: int = 5) -> None:
              "expert episode length |",
              "|---|---|---:|---:|---:|---:|---:|"]
     for ax, env_id in zip(axes[0], envs, strict=True):
-        slil = [r for r in rows if r["env_id"] == env_id and r["algo"] == "SLIL"]
-        steps = sorted({int(r["env_steps"]) for r in slil})
-        curves = np.array([[np.mean([float(r["scaled_return"]) for r in slil if int(r["env_steps"]) == s
-                                     and int(r["seed"]) == seed] or [np.nan]) for s in steps]
-                           for seed in sorted({int(r["seed"]) for r in slil})]) if slil else np.zeros((0, 0))
-        if curves.size:
-            ax.plot(steps, np.nanmean(curves, 0), label="SLIL")
-            ax.fill_between(steps, np.nanmin(curves, 0), np.nanmax(curves, 0), alpha=0.2)
+        expert_length = expert_stats(env_id)["expert"]["mean_length"]
         bc_rows = [r for r in rows if r["env_id"] == env_id and r["algo"] == "BC"]
+        slil_rows = [r for r in rows if r["env_id"] == env_id and r["algo"] == "SLIL"]
+        # SLIL's runs apart by the code that made them (BC does not depend on SLIL's code)
+        groups = [(f"SLIL @{code}" if len(codes) > 1 else "SLIL", [r for r in slil_rows if r.get("code") == code])
+                  for codes in [sorted({r.get("code") for r in slil_rows})] for code in codes]
+        for color, (label, subset) in enumerate(groups):
+            steps = sorted({int(r["env_steps"]) for r in subset})
+            curves = np.array([[np.mean([float(r["scaled_return"]) for r in subset if int(r["env_steps"]) == s
+                                         and int(r["seed"]) == seed] or [np.nan]) for s in steps]
+                               for seed in sorted({int(r["seed"]) for r in subset})])
+            ax.plot(steps, np.nanmean(curves, 0), color=f"C{2 * color}", label=f"{label} (mean, min-max)")
+            ax.fill_between(steps, np.nanmin(curves, 0), np.nanmax(curves, 0), color=f"C{2 * color}", alpha=0.2)
         if bc_rows:
             ax.axhline(np.mean([float(r["scaled_return"]) for r in bc_rows]), color="C1", ls="--", label="BC")
         ax.axhline(1.0, color="k", lw=0.5)
-        ax.set(title=env_id, xlabel="env steps", ylabel="scaled return")
-        ax.legend()
-        expert_length = expert_stats(env_id)["expert"]["mean_length"]
-        for algo, subset in (("SLIL", slil), ("BC", bc_rows)):
+        ax.set(title=env_id, xlabel="env steps", ylabel="scaled return (expert 1)")
+        ax.legend(loc="lower right")
+        for algo, subset in [*groups, ("BC", bc_rows)]:
             if not subset:
                 continue
             by_seed = {}
             for r in subset:
                 by_seed.setdefault(int(r["seed"]), []).append(r)
-            # each seed's last `tail` evaluations (SLIL: the last 250k steps; a single row for BC)
+            # each seed's last `tail_evals` evaluations (SLIL: the last 250k steps; a single row for BC)
             tail = [sorted(rows_, key=lambda r: int(r["env_steps"]))[-tail_evals:] for rows_ in by_seed.values()]
             scores = [np.mean([float(r["scaled_return"]) for r in t]) for t in tail]
             lengths = [np.mean([float(r["mean_length"]) for r in t]) for t in tail]
-            reached = ", ".join(f"{int(t[-1]['env_steps']):,}" for t in tail) if algo == "SLIL" else "–"
-            lines.append(f"| {env_id} | {algo} | {len(tail)} | {reached} | {np.mean(scores):.2f} ± "
-                         f"{np.std(scores):.2f} | {np.mean(lengths):.0f} | {expert_length:.0f} |")
+            reached = ", ".join(f"{int(t[-1]['env_steps']):,}" for t in tail) if algo != "BC" else "–"
+            lines.append(f"| {env_id} | {algo} | {', '.join(map(str, by_seed))} | {reached} | "
+                         f"{np.mean(scores):.2f} ± {np.std(scores):.2f} | {np.mean(lengths):.0f} | "
+                         f"{expert_length:.0f} |")
     fig.tight_layout()
     fig.savefig(PLOT, dpi=120)
     lines += ["", "The rows come from `python benchmarks/first_result.py` (resumable; `--report-only` redraws "
