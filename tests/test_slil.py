@@ -219,3 +219,11 @@ def test_bad_lambda_is_refused(cartpole):
     demos, flow = cartpole
     with pytest.raises(SLILInputError, match="lambda_gate must be a positive integer"):
         SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=0, **TINY)
+
+
+@pytest.mark.parametrize("argument", ["flow", "demonstrations"])
+def test_unknown_env_id_for_flow_or_demonstrations_is_refused(argument, cartpole):
+    demos, flow = cartpole
+    kwargs = {"demonstrations": demos, "flow": flow, argument: "Walker3d-v4"}  # a typo in a YAML entry
+    with pytest.raises(SLILInputError, match="unknown task 'Walker3d-v4'"):
+        SLIL("MlpPolicy", "CartPole-v1", **kwargs, **TINY)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from stable_baselines3.common.env_checker import check_env
 
+from sb3_slil.common.errors import UnknownTaskError
 from sb3_slil.tasks import TASK_IDS, TASKS, get_task
 from sb3_slil.tasks.half_cheetah import BACKWARD, FORWARD
 from sb3_slil.tasks.reacher import REACH_RADIUS, target_positions
@@ -112,8 +113,9 @@ def test_half_cheetah2_mode_agnostic_reward_pays_speed_either_way():
 
 
 def test_unknown_task_is_one_clear_error():
-    with pytest.raises(KeyError, match="unknown task 'Reacher3-v0'; the paper's tasks are"):
+    with pytest.raises(UnknownTaskError, match="unknown task 'Reacher3-v0'; the paper's tasks are") as caught:
         get_task("Reacher3-v0")
+    assert isinstance(caught.value, KeyError) and str(caught.value).startswith("unknown task")  # no quotes
 
 
 def test_multimodal_tasks_state_their_mode_probabilities():

@@ -7,7 +7,7 @@ from typing import Callable
 
 
 def run_command(command: Callable[[], None]) -> int:
-    """Run ``command``; a :class:`SLILInputError` or an unknown task becomes ``error: ...`` on stderr, exit 2."""
+    """Run ``command``; a :class:`SLILInputError` (an unknown task too) is ``error: ...`` on stderr, exit 2."""
     import torch
 
     from sb3_slil.common.errors import SLILInputError
@@ -15,8 +15,7 @@ def run_command(command: Callable[[], None]) -> int:
     torch.set_num_threads(1)  # two jobs share this machine's two cores
     try:
         command()
-    except (SLILInputError, KeyError) as exc:
-        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        print(f"error: {message}", file=sys.stderr)
+    except SLILInputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Tuple
 
+from sb3_slil.common.errors import UnknownTaskError
 from sb3_slil.common.paths import slug
 
 NAMESPACE = "sb3_slil"
@@ -81,7 +82,7 @@ def get_task(env_id: str) -> Task:
     try:
         return TASKS[env_id]
     except KeyError:
-        raise KeyError(f"unknown task {env_id!r}; the paper's tasks are: {', '.join(TASK_IDS)}") from None
+        raise UnknownTaskError(f"unknown task {env_id!r}; the paper's tasks are: {', '.join(TASK_IDS)}") from None
 
 
 def register_envs() -> None:
