@@ -157,7 +157,9 @@ def report(rows, tail_evals: int = 5) -> None:
             ax.plot(steps, np.nanmean(curves, 0), color=f"C{2 * color}", label=f"{label} (mean, min-max)")
             ax.fill_between(steps, np.nanmin(curves, 0), np.nanmax(curves, 0), color=f"C{2 * color}", alpha=0.2)
         if bc_rows:
-            ax.axhline(np.mean([float(r["scaled_return"]) for r in bc_rows]), color="C1", ls="--", label="BC")
+            bc_scores = [float(r["scaled_return"]) for r in bc_rows]
+            ax.axhline(np.mean(bc_scores), color="C1", ls="--", label="BC (mean, min-max)")
+            ax.axhspan(min(bc_scores), max(bc_scores), color="C1", alpha=0.15)
         ax.axhline(1.0, color="k", lw=0.5)
         ax.set(title=env_id, xlabel="env steps", ylabel="scaled return (expert 1)")
         ax.legend(loc="lower right")
