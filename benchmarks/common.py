@@ -28,22 +28,27 @@ def command_line() -> str:
     return " ".join(["python", shlex.quote(str(script)), *map(shlex.quote, sys.argv[1:])])
 
 
-@functools.lru_cache(maxsize=None)
-def code_version() -> str:
-    """The commit the benchmark runs (``+dirty`` with uncommitted changes to sb3_slil/), so rows from resumed runs
-    can be told apart when the code changed in between.  Cached: the first call, at start-up, is the code that
-    was imported."""
+def _git(*args: str) -> str:
     import subprocess
 
     root = Path(__file__).resolve().parent.parent
+    return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+
+
+@functools.lru_cache(maxsize=None)
+def code_version() -> Dict[str, str]:
+    """What code a benchmark runs: ``commit`` (HEAD) and ``package`` (the git tree of sb3_slil/, which changes
+    only when the package does; ``+dirty`` with uncommitted changes there).  A resumable benchmark keys its runs
+    by ``package``, so rows made by another version of the package are neither resumed nor mixed in.  Cached:
+    the first call, at start-up, names the code that was imported."""
+    import subprocess
+
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
-                                text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "sb3_slil"], cwd=root,
-                               capture_output=True, text=True, check=True).stdout.strip()
+        commit, package = _git("rev-parse", "--short", "HEAD"), _git("rev-parse", "--short", "HEAD:sb3_slil")
+        dirty = _git("status", "--porcelain", "--untracked-files=no", "sb3_slil")
     except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return commit + ("+dirty" if dirty else "")
+        return {"commit": "unknown", "package": "unknown"}
+    return {"commit": commit, "package": package + ("+dirty" if dirty else "")}
 
 
 def machine() -> str:

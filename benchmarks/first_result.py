@@ -38,6 +38,10 @@ def _evaluate(policy, env_id: str, n_episodes: int, seed: int, normalizer=None):
     return play(Normalized(), env_id, n_episodes, seed, deterministic=True)
 
 
+def _code_columns() -> dict:
+    return {"code": code_version()["commit"], "package": code_version()["package"]}
+
+
 def _scaled(env_id: str, mean_return: float) -> float:
     from sb3_slil.experts import expert_stats
     from sb3_slil.metrics import scaled_return
@@ -61,7 +65,8 @@ def run_slil(env_id: str, seed: int, timesteps: int, eval_every: int, n_eval: in
         entry.pop(key, None)
     n_envs = entry.pop("n_envs", 1)
     venv = VecNormalize(make_vec_env(env_id, n_envs=n_envs, seed=seed), norm_reward=False)
-    run = ModeRun(RUNS / f"{env_id.replace('/', '-')}-slil-{seed}")  # model + statistics, switched atomically
+    # model + statistics, switched atomically; one folder per package version (another version starts afresh)
+    run = ModeRun(RUNS / f"{env_id.replace('/', '-')}-slil-{seed}-{code_version()['package']}")
     if run.latest is not None:
         restore_vecnormalize(run.latest / "vecnormalize.npz", venv)
         model = SLIL.load(run.latest / "model.zip", env=venv, device="cpu")
@@ -76,7 +81,7 @@ def run_slil(env_id: str, seed: int, timesteps: int, eval_every: int, n_eval: in
             append_row(CSV, {"env_id": env_id, "algo": "SLIL", "seed": seed, "env_steps": model.num_timesteps,
                              "mean_return": round(result["mean"], 2), "scaled_return": round(_scaled(
                                  env_id, result["mean"]), 4), "mean_length": result["mean_length"],
-                             "eval_episodes": n_eval, "code": code_version()})
+                             "eval_episodes": n_eval, **_code_columns()})
         run.save_checkpoint(model)
 
 
@@ -122,7 +127,7 @@ def run_bc(env_id: str, seed: int, n_eval: int, epochs: int) -> None:
     append_row(CSV, {"env_id": env_id, "algo": "BC", "seed": seed, "env_steps": 0,
                      "mean_return": round(result["mean"], 2),
                      "scaled_return": round(_scaled(env_id, result["mean"]), 4),
-                     "mean_length": result["mean_length"], "eval_episodes": n_eval, "code": code_version()})
+                     "mean_length": result["mean_length"], "eval_episodes": n_eval, **_code_columns()})
 
 
 def report(rows, tail_evals: int = 5) -> None:
@@ -146,9 +151,12 @@ def report(rows, tail_evals: int = 5) -> None:
         expert_length = expert_stats(env_id)["expert"]["mean_length"]
         bc_rows = [r for r in rows if r["env_id"] == env_id and r["algo"] == "BC"]
         slil_rows = [r for r in rows if r["env_id"] == env_id and r["algo"] == "SLIL"]
-        # SLIL's runs apart by the code that made them (BC does not depend on SLIL's code)
-        groups = [(f"SLIL @{code}" if len(codes) > 1 else "SLIL", [r for r in slil_rows if r.get("code") == code])
-                  for codes in [sorted({r.get("code") for r in slil_rows})] for code in codes]
+        # SLIL's runs apart by the package version that made them (BC does not depend on SLIL's code), named by
+        # the first commit that version ran at
+        packages = list(dict.fromkeys(r.get("package") for r in slil_rows))
+        groups = [(f"SLIL @{first['code']}" if len(packages) > 1 else "SLIL", subset)
+                  for package in packages
+                  for subset in [[r for r in slil_rows if r.get("package") == package]] for first in subset[:1]]
         for color, (label, subset) in enumerate(groups):
             steps = sorted({int(r["env_steps"]) for r in subset})
             curves = np.array([[np.mean([float(r["scaled_return"]) for r in subset if int(r["env_steps"]) == s
@@ -183,9 +191,10 @@ def report(rows, tail_evals: int = 5) -> None:
               "this section from them). Scaled return: expert 1, uniform random 0 (bundled expert statistics). "
               "SLIL: `hyperparams/slil.yml`, 25 bundled demonstrations, pretrained flow; BC: `imitation` BC, same "
               "network, 70/30 split, best validation epoch. Raw rows: `benchmarks/results/first_result.csv`; "
-              "its `code` column is the commit each row was made with: "
-              + ", ".join(f"`{code}` ({n} rows)" for code, n in sorted(Counter(
-                  r.get("code") or "unknown" for r in rows).items())) + "."]
+              "its `code` column is the commit each row was made with and `package` the git tree of sb3_slil/ "
+              "then (runs are keyed by it: another package version starts its runs afresh): "
+              + ", ".join(f"`{package}` ({n} rows)" for package, n in Counter(
+                  r.get("package") or "unknown" for r in rows).items()) + "."]
     write_section("first_result", "First result: SLIL against BC (SLIL issue)", lines)
 
 
@@ -209,7 +218,8 @@ def main() -> None:
                 mine = [r for r in rows if r["env_id"] == env_id and int(r["seed"]) == seed]
                 if not any(r["algo"] == "BC" for r in mine):
                     run_bc(env_id, seed, args.eval_episodes, args.bc_epochs)
-                done = {int(r["env_steps"]) for r in mine if r["algo"] == "SLIL"}
+                done = {int(r["env_steps"]) for r in mine if r["algo"] == "SLIL"
+                        and r.get("package") == code_version()["package"]}
                 if max(done, default=0) < args.timesteps:
                     run_slil(env_id, seed, args.timesteps, args.eval_every, args.eval_episodes, done)
     report(read_rows(CSV))
