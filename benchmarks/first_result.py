@@ -154,7 +154,9 @@ def report(rows, tail_evals: int = 5) -> None:
         # SLIL's runs apart by the package version that made them (BC does not depend on SLIL's code), named by
         # the first commit that version ran at
         packages = list(dict.fromkeys(r.get("package") for r in slil_rows))
-        groups = [(f"SLIL @{first['code']}" if len(packages) > 1 else "SLIL", subset)
+        current = code_version()["package"]
+        groups = [(f"SLIL @{first['code']}" + (" (this package)" if package == current else "")
+                   if len(packages) > 1 else "SLIL", subset)
                   for package in packages
                   for subset in [[r for r in slil_rows if r.get("package") == package]] for first in subset[:1]]
         for color, (label, subset) in enumerate(groups):
@@ -175,7 +177,7 @@ def report(rows, tail_evals: int = 5) -> None:
             if not subset:
                 continue
             by_seed = {}
-            for r in subset:
+            for r in sorted(subset, key=lambda r: int(r["seed"])):
                 by_seed.setdefault(int(r["seed"]), []).append(r)
             # each seed's last `tail_evals` evaluations (SLIL: the last 250k steps; a single row for BC)
             tail = [sorted(rows_, key=lambda r: int(r["env_steps"]))[-tail_evals:] for rows_ in by_seed.values()]
