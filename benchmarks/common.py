@@ -10,6 +10,7 @@ import os
 import platform
 import re
 import shlex
+import subprocess
 import sys
 from pathlib import Path
 from typing import Dict, Iterable, List
@@ -29,8 +30,6 @@ def command_line() -> str:
 
 
 def _git(*args: str) -> str:
-    import subprocess
-
     root = Path(__file__).resolve().parent.parent
     return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
 
@@ -41,8 +40,6 @@ def code_version() -> Dict[str, str]:
     only when the package does; ``+dirty`` with uncommitted changes there).  A resumable benchmark keys its runs
     by ``package``, so rows made by another version of the package are neither resumed nor mixed in.  Cached:
     the first call, at start-up, names the code that was imported."""
-    import subprocess
-
     try:
         commit, package = _git("rev-parse", "--short", "HEAD"), _git("rev-parse", "--short", "HEAD:sb3_slil")
         dirty = _git("status", "--porcelain", "--untracked-files=no", "sb3_slil")

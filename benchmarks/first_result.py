@@ -153,12 +153,15 @@ def report(rows, tail_evals: int = 5) -> None:
         slil_rows = [r for r in rows if r["env_id"] == env_id and r["algo"] == "SLIL"]
         # SLIL's runs apart by the package version that made them (BC does not depend on SLIL's code), named by
         # the first commit that version ran at
-        packages = list(dict.fromkeys(r.get("package") for r in slil_rows))
-        current = code_version()["package"]
-        groups = [(f"SLIL @{first['code']}" + (" (this package)" if package == current else "")
-                   if len(packages) > 1 else "SLIL", subset)
-                  for package in packages
-                  for subset in [[r for r in slil_rows if r.get("package") == package]] for first in subset[:1]]
+        by_package: dict = {}
+        for r in slil_rows:
+            by_package.setdefault(r.get("package"), []).append(r)
+        groups = []
+        for package, subset in by_package.items():
+            label = f"SLIL @{subset[0]['code']}"
+            if package == code_version()["package"]:
+                label += " (this package)"
+            groups.append((label if len(by_package) > 1 else "SLIL", subset))
         for color, (label, subset) in enumerate(groups):
             steps = sorted({int(r["env_steps"]) for r in subset})
             curves = np.array([[np.mean([float(r["scaled_return"]) for r in subset if int(r["env_steps"]) == s
