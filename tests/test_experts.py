@@ -33,7 +33,8 @@ def test_zoo_policy_kwargs_are_parsed_without_eval():
 def test_trpo_config_follows_rl_zoo():
     kwargs, n_envs, normalize, steps = trpo_config(get_task("Hopper-v4"))
     zoo = read_zoo_entry(zoo_hyperparams_file("trpo"), "Hopper-v4")
-    assert steps == int(zoo["n_timesteps"]) and n_envs == zoo["n_envs"] and normalize == {}
+    assert steps == int(zoo["n_timesteps"]) and n_envs == zoo["n_envs"]
+    assert normalize == {"gamma": zoo["gamma"]}  # RL-Zoo gives VecNormalize the algorithm's gamma
     assert kwargs["cg_damping"] == zoo["cg_damping"] and kwargs["n_steps"] == zoo["n_steps"]
     assert "n_timesteps" not in kwargs and "normalize" not in kwargs
 

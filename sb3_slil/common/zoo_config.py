@@ -7,12 +7,17 @@ literals, ``dict(...)`` calls and ``nn.<Module>`` / ``th.nn.<Module>`` names are
 from __future__ import annotations
 
 import ast
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict
+from typing import Any, Dict, Optional
 
 import yaml
 
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.paths import DATA_DIR
+
+#: keys of an RL-Zoo entry that configure the experiment (env, normalization, budget) rather than the algorithm
+ZOO_ONLY_KEYS = ("n_envs", "n_timesteps", "normalize", "policy", "env_wrapper", "frame_stack")
 
 
 def _eval_node(node: ast.AST, where: str) -> Any:
@@ -67,3 +72,67 @@ def zoo_hyperparams_file(algo: str) -> Path:
     import rl_zoo3
 
     return Path(rl_zoo3.__file__).resolve().parent / "hyperparams" / f"{algo}.yml"
+
+
+def _normalize_kwargs(value: Any, where: str) -> Optional[Dict[str, Any]]:
+    """RL-Zoo's ``normalize`` entry as VecNormalize kwargs (None: no VecNormalize).
+
+    RL-Zoo accepts a bool, a dict, or a string it ``eval``s (``"{'norm_obs': True, 'norm_reward': False}"``,
+    ``"dict(norm_obs=True)"``); the string is parsed here with the same literal-only reader as policy_kwargs.
+    """
+    if isinstance(value, str):
+        value = parse_policy_kwargs(value, f"{where}: normalize")
+    if isinstance(value, dict):
+        return dict(value)
+    if isinstance(value, bool):
+        return {} if value else None
+    raise SLILInputError(f"{where}: normalize must be a bool, a dict or a dict expression, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ZooConfig:
+    """One RL-Zoo entry split the way ``rl_zoo3.exp_manager.ExperimentManager`` splits it."""
+
+    #: keyword arguments of the algorithm's constructor (without ``policy``)
+    algo_kwargs: Dict[str, Any]
+    policy: str = "MlpPolicy"
+    n_envs: int = 1
+    #: VecNormalize kwargs, or None when the entry does not normalize
+    normalize_kwargs: Optional[Dict[str, Any]] = None
+    n_timesteps: Optional[int] = None
+    extra: Dict[str, Any] = field(default_factory=dict)
+
+
+def zoo_config(path: Path, key: str) -> ZooConfig:
+    """Read ``key`` of the RL-Zoo file ``path`` as RL-Zoo would run it.
+
+    As in RL-Zoo 2.3's ``_preprocess_normalization``, VecNormalize uses the algorithm's ``gamma`` when the entry
+    has one; the experiment-only keys (:data:`ZOO_ONLY_KEYS`) are kept out of the algorithm's kwargs.
+    """
+    entry = read_zoo_entry(path, key)
+    normalize_kwargs = _normalize_kwargs(entry.get("normalize", False), f"{path}:{key}")
+    if normalize_kwargs is not None and "gamma" in entry:
+        normalize_kwargs["gamma"] = entry["gamma"]
+    n_timesteps = entry.get("n_timesteps")
+    return ZooConfig(
+        algo_kwargs={k: v for k, v in entry.items() if k not in ZOO_ONLY_KEYS},
+        policy=entry.get("policy", "MlpPolicy"),
+        n_envs=int(entry.get("n_envs", 1)),
+        normalize_kwargs=normalize_kwargs,
+        n_timesteps=int(n_timesteps) if n_timesteps is not None else None,
+        extra={k: entry[k] for k in ("env_wrapper", "frame_stack") if k in entry},
+    )
+
+
+def slil_hyperparams_file() -> Path:
+    """The package's ``slil.yml`` (``sb3_slil.zoo.HYPERPARAMS``; the repository's hyperparams/slil.yml)."""
+    return DATA_DIR / "hyperparams" / "slil.yml"
+
+
+def slil_config(env_id: str, path: Optional[Path] = None) -> ZooConfig:
+    """SLIL's entry for ``env_id`` in ``slil.yml`` (or ``path``), split as RL-Zoo splits it.
+
+    :param env_id: the entry's key (the env id, ``sb3_slil/Reacher4-v0`` included).
+    :param path: another file in RL-Zoo's format; default :func:`slil_hyperparams_file`.
+    """
+    return zoo_config(Path(path) if path is not None else slil_hyperparams_file(), env_id)

@@ -93,3 +93,73 @@ def expert_stats(env_id: str, n_episodes: Optional[int] = None) -> Dict[str, Any
     stats = measure_stats(env_id, n_episodes or 50)
     save_stats(stats, cache_dir() / "stats" / f"{slug(env_id)}.json")
     return stats
+
+
+#: a Reacher episode counts as "at a target" when it ends within this distance (m) of one
+NEAR_TARGET = 0.05
+
+
+def evaluate_learner(policy, env_id: str, n_episodes: int, seed: int, normalizer=None) -> Dict[str, Any]:
+    """The one evaluation of a learner (DESIGN §7): deterministic actions, the env's true reward, fresh episodes.
+
+    Episode ``e`` starts from ``env.reset(seed=seed + e)``, so the caller chooses env seeds that no training run
+    used (the sweep runner asserts that).  The reward is ``gym.make(env_id)``'s own, mode-agnostic one.
+
+    :param policy: anything with SB3's ``predict`` (a model or a policy).
+    :param env_id: the task.
+    :param n_episodes: number of episodes.
+    :param seed: env seed of the first episode; episode ``e`` uses ``seed + e``.
+    :param normalizer: the ``VecNormalize`` the policy was trained behind (its observation statistics are
+        applied, never updated: ``training`` is off while evaluating), or None for raw observations.
+    :return: ``mean_return``, ``std_return``, ``scaled_return`` (expert 1, random 0; bundled statistics),
+        ``mean_length``, ``episodes``, ``seeds`` (first, last); for multi-modal tasks ``mode_frequencies`` (share
+        of episodes ending in each mode); for Reacher tasks ``final_distance`` (mean distance of the fingertip to
+        the nearest target at the end of an episode, m) and ``near_target`` (share of episodes ending within
+        :data:`NEAR_TARGET` of a target).
+    """
+    from sb3_slil.metrics import mode_frequencies, scaled_return
+
+    task = get_task(env_id)
+    if n_episodes < 1:
+        raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
+    was_training = getattr(normalizer, "training", None)
+    if normalizer is not None:
+        normalizer.training = False
+    env = gym.make(env_id)
+    # Reacher: the fixed targets of the scene; the fingertip (x, y) is the last two observation entries
+    targets = getattr(env.unwrapped, "targets", None)
+    returns, lengths, final_modes, distances = [], [], [], []
+    try:
+        for episode in range(n_episodes):
+            obs, _ = env.reset(seed=seed + episode)
+            total, length, done, info, state = 0.0, 0, False, {}, None
+            while not done:
+                model_obs = obs[None]
+                if normalizer is not None:
+                    model_obs = normalizer.normalize_obs(model_obs)
+                # state and episode_start as SB3's evaluate_policy passes them (recurrent policies, mixtures)
+                action, state = policy.predict(model_obs, state=state, episode_start=np.array([length == 0]),
+                                               deterministic=True)
+                obs, reward, terminated, truncated, info = env.step(action[0])
+                total, length, done = total + float(reward), length + 1, terminated or truncated
+            returns.append(total)
+            lengths.append(length)
+            final_modes.append(int(info.get("mode", -1)))
+            if targets is not None:
+                distances.append(float(np.min(np.linalg.norm(np.asarray(targets) - obs[-2:], axis=1))))
+    finally:
+        env.close()
+        if normalizer is not None:
+            normalizer.training = was_training
+    stats = expert_stats(env_id)
+    result: Dict[str, Any] = {
+        "mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)),
+        "scaled_return": float(scaled_return(np.mean(returns), stats["expert"]["mean"], stats["random"]["mean"])),
+        "mean_length": float(np.mean(lengths)), "episodes": n_episodes, "seeds": (seed, seed + n_episodes - 1),
+    }
+    if task.multimodal:
+        result["mode_frequencies"] = mode_frequencies(final_modes, len(task.modes)).round(4).tolist()
+    if targets is not None:
+        result["final_distance"] = float(np.mean(distances))
+        result["near_target"] = float(np.mean(np.asarray(distances) < NEAR_TARGET))
+    return result

@@ -19,23 +19,18 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from sb3_slil.common.atomic import copy_atomic, write_text_atomic
 from sb3_slil.common.paths import cache_dir, slug
-from sb3_slil.common.zoo_config import read_zoo_entry, zoo_hyperparams_file
+from sb3_slil.common.zoo_config import zoo_config, zoo_hyperparams_file
 from sb3_slil.experts.storage import expert_dir, restore_vecnormalize, save_vecnormalize, write_manifest
 from sb3_slil.tasks import Task, get_task
 
-#: keys of an RL-Zoo entry that configure the experiment rather than the algorithm
-_ZOO_ONLY_KEYS = ("n_envs", "n_timesteps", "normalize", "policy", "env_wrapper", "frame_stack")
-
 
 def trpo_config(task: Task) -> Tuple[Dict[str, Any], int, Dict[str, Any] | None, int]:
-    """(TRPO kwargs, n_envs, VecNormalize kwargs or None, n_timesteps) from RL-Zoo's ``trpo.yml``."""
-    entry = read_zoo_entry(zoo_hyperparams_file("trpo"), task.zoo_hyperparams or task.env_id)
-    normalize = entry.get("normalize", False)
-    normalize_kwargs = (dict(normalize) if isinstance(normalize, dict) else {}) if normalize else None
-    algo_kwargs = {k: v for k, v in entry.items() if k not in _ZOO_ONLY_KEYS}
-    algo_kwargs["policy"] = entry.get("policy", "MlpPolicy")
-    n_timesteps = int(task.n_timesteps or entry["n_timesteps"])
-    return algo_kwargs, int(entry.get("n_envs", 1)), normalize_kwargs, n_timesteps
+    """(TRPO kwargs with ``policy``, n_envs, VecNormalize kwargs or None, n_timesteps) from RL-Zoo's ``trpo.yml``,
+    read by the same :func:`~sb3_slil.common.zoo_config.zoo_config` as SLIL's ``slil.yml``."""
+    config = zoo_config(zoo_hyperparams_file("trpo"), task.zoo_hyperparams or task.env_id)
+    algo_kwargs = {**config.algo_kwargs, "policy": config.policy}
+    n_timesteps = int(task.n_timesteps or config.n_timesteps)
+    return algo_kwargs, config.n_envs, config.normalize_kwargs, n_timesteps
 
 
 class _Checkpointer(BaseCallback):
