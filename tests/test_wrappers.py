@@ -35,7 +35,7 @@ def _expected(flow, states):
 
 def test_wrapper_reward_is_the_calibrated_score_and_keeps_the_true_reward(cartpole_flow):
     flow, path = cartpole_flow
-    env = DCNFRewardWrapper(gym.make("CartPole-v1"), path)
+    env = DCNFRewardWrapper(gym.make("CartPole-v1"), path, reward="calibrated")
     env.reset(seed=1)
     for _ in range(5):
         obs, reward, _, _, info = env.step(1)
@@ -45,7 +45,7 @@ def test_wrapper_reward_is_the_calibrated_score_and_keeps_the_true_reward(cartpo
 
 def test_calibration_makes_typical_expert_states_positive(cartpole_flow):
     flow, _ = cartpole_flow
-    reward = DensityReward(flow)
+    reward = DensityReward(flow, "calibrated")
     samples = flow.sample(500, seed=3)
     assert np.median(reward(samples)) > 0.5
     far = np.full((3, 4), 50.0, dtype=np.float32)
@@ -54,7 +54,7 @@ def test_calibration_makes_typical_expert_states_positive(cartpole_flow):
 
 def test_vec_wrapper_scores_all_envs_at_once_and_uses_terminal_observation(cartpole_flow, monkeypatch):
     flow, _ = cartpole_flow
-    venv = VecDCNFRewardWrapper(make_vec_env("CartPole-v1", n_envs=3, seed=0), flow)
+    venv = VecDCNFRewardWrapper(make_vec_env("CartPole-v1", n_envs=3, seed=0), flow, reward="calibrated")
     calls = []
     original = flow.log_prob
     monkeypatch.setattr(flow, "log_prob", lambda s, **kw: calls.append(len(s)) or original(s, **kw))

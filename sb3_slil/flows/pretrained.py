@@ -1,24 +1,73 @@
-"""Pretrained flows bundled with the package: one DCNF per task, trained on its bundled demonstrations."""
+"""Pretrained flows: one DCNF per task, trained on its bundled demonstrations.
+
+The bundled flow of a task is trained on all of its bundled training trajectories.  A run that imitates from
+fewer (``n_trajectories=N``) must not get a density estimated from more expert data than its policy sees, so
+``load_pretrained(env_id, n_trajectories=N)`` trains a flow on the first N trajectories — the same ones
+``SLIL(n_demonstrations=N)`` clones — with the bundled flows' settings, once, and caches it.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Optional
 
 from sb3_slil.common.errors import SLILInputError
-from sb3_slil.common.paths import DATA_DIR, slug
+from sb3_slil.common.paths import DATA_DIR, cache_dir, slug
+
+#: how the bundled flows were trained (``benchmarks/train_pretrained_flows.py``): DCNF defaults otherwise
+PRETRAINED_ITERATIONS = 2000
+PRETRAINED_SEED = 0
 
 
-def pretrained_path(env_id: str) -> Path:
-    return DATA_DIR / "flows" / f"{slug(env_id)}-dcnf.zip"
+def pretrained_path(env_id: str, n_trajectories: Optional[int] = None) -> Path:
+    """The bundled flow of ``env_id``, or (with ``n_trajectories``) where the flow of its first N trajectories
+    is cached."""
+    if n_trajectories is None:
+        return DATA_DIR / "flows" / f"{slug(env_id)}-dcnf.zip"
+    return cache_dir() / "flows" / f"{slug(env_id)}-first{int(n_trajectories)}-dcnf.zip"
 
 
-def load_pretrained(env_id: str, device="auto"):
-    """The bundled DCNF of ``env_id`` (see ``benchmarks/train_pretrained_flows.py`` for how it was made)."""
+def train_pretrained(env_id: str, n_trajectories: Optional[int] = None, n_iterations: int = PRETRAINED_ITERATIONS,
+                     device="cpu", progress_bar: bool = True):
+    """A DCNF trained the way the bundled ones are, on the first ``n_trajectories`` bundled trajectories (all
+    of them by default).  Its metadata records the env id and the number of trajectories."""
+    from sb3_slil.experts.demonstrations import load_demonstrations
+    from sb3_slil.flows.dcnf import DCNF
+    from sb3_slil.metrics import trajectory_states
+
+    trajectories = load_demonstrations(env_id, n=n_trajectories)
+    states = trajectory_states(trajectories, include_last=True)
+    flow = DCNF(states.shape[1], seed=PRETRAINED_SEED, device=device)
+    flow.extra_metadata = {"env_id": env_id, "n_trajectories": len(trajectories)}
+    return flow.fit(states, n_iterations=n_iterations, progress_bar=progress_bar)
+
+
+def load_pretrained(env_id: str, device="auto", n_trajectories: Optional[int] = None, progress_bar: bool = True):
+    """The pretrained DCNF of ``env_id``.
+
+    :param n_trajectories: a flow of the first N bundled training trajectories only.  ``None`` (or all of them)
+        is the bundled flow; any other N is trained on first use (a few minutes on a CPU, with a progress bar)
+        and cached under ``$SB3_SLIL_CACHE/flows``.
+    """
+    from sb3_slil.experts.demonstrations import load_demonstrations
     from sb3_slil.flows.dcnf import DCNF
     from sb3_slil.tasks import get_task
 
     get_task(env_id)
-    path = pretrained_path(env_id)
+    if n_trajectories is not None:
+        if isinstance(n_trajectories, bool) or int(n_trajectories) != n_trajectories or n_trajectories < 1:
+            raise SLILInputError(f"n_trajectories must be a positive integer, got {n_trajectories!r}")
+        available = len(load_demonstrations(env_id))
+        if n_trajectories > available:
+            raise SLILInputError(f"{env_id}: a flow of {n_trajectories} trajectories was asked for, "
+                                 f"{available} are bundled")
+        if n_trajectories == available:
+            n_trajectories = None
+    path = pretrained_path(env_id, n_trajectories)
+    if n_trajectories is not None and not path.is_file():
+        flow = train_pretrained(env_id, n_trajectories, progress_bar=progress_bar)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        flow.save(path)
     if not path.is_file():
         raise SLILInputError(f"no pretrained flow for {env_id}: {path} does not exist (train one with "
                              f"`python -m sb3_slil.flows train --env {env_id} --out {path}`)")

@@ -1,16 +1,20 @@
 """SLIL: Stabilized Likelihood-based Imitation Learning, stage 2 (paper §4.1, Eq. 4).
 
-Paper: "SLIL — Stabilized Likelihood-based Imitation Learning" (text in ``shared/paper``).
+Paper: "SLIL: Stabilized Likelihood-based Imitation Learning" (ICLR 2022 submission on OpenReview).
 
 Each iteration i trains the policy on
 
     E_(s,a)~D_E [log π(a|s)]  +  1_λ(i) · E_s~π [log P_E(s)]                         (Eq. 4)
 
 The first term is behaviour cloning on the expert pairs, every iteration.  The second is PPO on the density
-reward of a pretrained flow (calibrated, see :mod:`sb3_slil.wrappers`), only in iterations with i mod λ == 0;
-an iteration whose gate is closed collects no rollout, spends no environment steps and trains on BC alone.
-Within an open iteration the two terms form one objective: every PPO minibatch step also carries the BC term on
-as many expert pairs (:meth:`SLIL._bc_in_ppo_minibatches`), so one gradient step follows the sum of Eq. 4.
+reward of a pretrained flow (:mod:`sb3_slil.rewards`: calibrated, with a soft floor and termination treated as
+an absorbing state by default), only in iterations with i mod λ == 0; an iteration whose gate is closed collects
+no rollout, spends no environment steps and trains on BC alone.  Within an open iteration the two terms form one
+objective: every PPO minibatch step also carries the BC term on as many expert pairs
+(:meth:`SLIL._bc_in_ppo_minibatches`), so one gradient step follows the sum of Eq. 4.
+
+:data:`ABLATIONS` names the learners a results table compares: full SLIL, each term alone, and the paper's
+literal reward.
 """
 
 from __future__ import annotations
@@ -28,11 +32,26 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.rewards import DEFAULT_REWARD, check_reward_mode
 from sb3_slil.slil.buffers import DeferredRewardRolloutBuffer
 from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_slil.wrappers import VecDCNFRewardWrapper
 
 SelfSLIL = TypeVar("SelfSLIL", bound="SLIL")
+
+#: short name -> SLIL keyword arguments of the learners an ablation compares (results tables use the names)
+ABLATIONS: Dict[str, Dict[str, Any]] = {
+    "slil": {},                                   # both terms of Eq. 4, the default reward
+    "bc_only": {"use_density_reward": False},     # the BC term alone: same network, optimizer and BC samples
+    "density_only": {"bc_coef": 0.0},             # the density reward alone (PPO on it, no BC term)
+    "slil_raw": {"reward": "raw"},                # both terms, the paper's literal reward log P_E(s)
+}
+
+
+def _positive_int(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise SLILInputError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
 
 
 def _env_id(env: Optional[VecEnv]) -> Optional[str]:
@@ -57,9 +76,16 @@ class SLIL(PPO):
         the gate open, each PPO minibatch carries the BC term on ``batch_size`` expert pairs instead.
     :param bc_steps: BC gradient steps in an iteration whose gate is closed; default: enough for BC to see as many
         expert pairs as PPO's epochs draw from a rollout (``n_epochs × n_steps × n_envs / bc_batch_size``).
-    :param n_demonstrations: use only the first N trajectories.
-    :param reward_min: lower clip of the density reward (far-off states).
-    :param reward_max: upper clip of the density reward.
+    :param n_demonstrations: use only the first N trajectories; a flow named by env id (the default) is then the
+        one trained on those N trajectories only (``load_pretrained(env_id, n_trajectories=N)``).
+    :param reward: the density reward's mode, one of :data:`sb3_slil.rewards.REWARD_MODES`: ``"soft"`` (the
+        default: soft floor, termination worth the floor forever), ``"calibrated"``, or ``"raw"`` (log P_E(s)).
+    :param reward_min: the reward's floor (``None``: the mode's default).
+    :param reward_max: the reward's cap (``None``: the mode's default).
+    :param absorbing: termination as an absorbing state at the floor (``None``: the mode's default).
+    :param use_density_reward: ``False`` trains the BC term alone (the ``"bc_only"`` ablation): iterations whose
+        gate is open still collect a rollout (so env steps count alike) but train BC on as many expert pairs as
+        PPO's minibatches would have carried, and no flow is loaded.
     :param ppo_kwargs: everything else is PPO's.
     """
 
@@ -70,15 +96,23 @@ class SLIL(PPO):
     def __init__(self, policy, env, demonstrations: Union[None, str, Path, Sequence] = None,
                  flow: Any = None, lambda_gate: int = 2, bc_coef: float = 1.0, bc_batch_size: int = 256,
                  bc_steps: Optional[int] = None, n_demonstrations: Optional[int] = None,
-                 reward_min: float = -1.0, reward_max: Optional[float] = 3.0, _init_setup_model: bool = True,
-                 **ppo_kwargs):
+                 reward: str = DEFAULT_REWARD, reward_min: Optional[float] = None,
+                 reward_max: Optional[float] = None, absorbing: Optional[bool] = None,
+                 use_density_reward: bool = True, _init_setup_model: bool = True, **ppo_kwargs):
         ppo_kwargs.setdefault("rollout_buffer_class", DeferredRewardRolloutBuffer)
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)
-        if int(lambda_gate) < 1:
-            raise SLILInputError(f"lambda_gate must be a positive integer, got {lambda_gate!r}")
-        self.lambda_gate, self.bc_coef = int(lambda_gate), float(bc_coef)
-        self.bc_batch_size, self.bc_steps, self.n_demonstrations = int(bc_batch_size), bc_steps, n_demonstrations
-        self.reward_min, self.reward_max = reward_min, reward_max
+        self.lambda_gate = _positive_int(lambda_gate, "lambda_gate")
+        self.bc_batch_size = _positive_int(bc_batch_size, "bc_batch_size")
+        self.bc_steps = None if bc_steps is None else _positive_int(bc_steps, "bc_steps")
+        self.n_demonstrations = None if n_demonstrations is None else _positive_int(n_demonstrations,
+                                                                                      "n_demonstrations")
+        if isinstance(bc_coef, bool) or not isinstance(bc_coef, (int, float)) or not bc_coef >= 0 \
+                or bc_coef == float("inf"):
+            raise SLILInputError(f"bc_coef must be a finite number >= 0, got {bc_coef!r}")
+        self.bc_coef = float(bc_coef)
+        self.reward = check_reward_mode(reward)
+        self.reward_min, self.reward_max, self.absorbing = reward_min, reward_max, absorbing
+        self.use_density_reward = bool(use_density_reward)
         self.demonstrations, self.flow = demonstrations, flow
         self.slil_iteration = 0
         self._gate_open = False
@@ -90,18 +124,22 @@ class SLIL(PPO):
         super()._setup_model()
         if self.env is not None:
             self._setup_imitation(self.env)
-        if isinstance(self.rollout_buffer, DeferredRewardRolloutBuffer) and self.env is not None:
-            self.rollout_buffer.reward_source = self.reward_wrapper.score_pending
 
     def _setup_imitation(self, env: VecEnv) -> None:
         """Load and check the demonstrations and the flow, and install the reward wrapper on ``env``."""
         env_id = _env_id(env)
         demonstrations = self.demonstrations if self.demonstrations is not None else env_id
         flow = self.flow if self.flow is not None else env_id
-        if demonstrations is None or flow is None:
+        if demonstrations is None or (flow is None and self.use_density_reward):
             raise SLILInputError("SLIL needs demonstrations= and flow= for an env without a registered id")
         self._expert_obs, self._expert_acts = self._load_demonstrations(demonstrations)
-        self._install_reward(env, flow)
+        self.reward_wrapper = None
+        if self.use_density_reward:
+            self._install_reward(env, flow)
+        if isinstance(self.rollout_buffer, DeferredRewardRolloutBuffer):
+            # wired wherever the wrapper is (re)installed: after load() or set_env() too, never a stale source
+            self.rollout_buffer.reward_source = None if self.reward_wrapper is None else \
+                self.reward_wrapper.score_pending
 
     def _load_demonstrations(self, demonstrations):
         from sb3_slil.experts.demonstrations import load_demonstrations, read_demonstrations
@@ -135,7 +173,7 @@ class SLIL(PPO):
         """Put the density reward beneath VecNormalize (RL-Zoo adds it above the env wrappers).
 
         VecNormalize's reward normalization is switched off: it would see the env's reward (or the deferred
-        zeros), not the density reward PPO trains on, which is already calibrated to about [-1, 3].
+        zeros), not the density reward PPO trains on, which is already calibrated.
         """
         holder: Optional[VecEnvWrapper] = None
         inner: VecEnv = env
@@ -147,16 +185,18 @@ class SLIL(PPO):
                 holder = inner
             inner = inner.venv
         deferred = issubclass(self.rollout_buffer_class, DeferredRewardRolloutBuffer)
-        wrapper_args = (flow, self.reward_min, self.reward_max, self.device, deferred)
+        wrapper_args = dict(flow=flow, reward=self.reward, reward_min=self.reward_min, reward_max=self.reward_max,
+                            absorbing=self.absorbing, device=self.device, deferred=deferred,
+                            n_trajectories=self.n_demonstrations)
         if holder is None:
-            self.reward_wrapper = VecDCNFRewardWrapper(env, *wrapper_args)
+            self.reward_wrapper = VecDCNFRewardWrapper(env, **wrapper_args)
             self.env = self.reward_wrapper
         else:
             if holder.norm_reward:
                 warnings.warn("SLIL switches off VecNormalize's reward normalization (it would normalize the "
                               "env's reward, not the density reward)", stacklevel=3)
                 holder.norm_reward = False
-            self.reward_wrapper = VecDCNFRewardWrapper(holder.venv, *wrapper_args)
+            self.reward_wrapper = VecDCNFRewardWrapper(holder.venv, **wrapper_args)
             holder.venv = self.reward_wrapper
 
     def set_env(self, env, force_reset: bool = True) -> None:
@@ -175,6 +215,8 @@ class SLIL(PPO):
         self._gate_open = self.slil_iteration % self.lambda_gate == 0
         if not self._gate_open:
             return True
+        if self.reward_wrapper is None:  # bc_only: the rollout only counts env steps and the env's own return
+            return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         self.reward_wrapper.clear_pending()
         continue_training = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         wrapped = self.reward_wrapper.episode_returns
@@ -184,13 +226,25 @@ class SLIL(PPO):
 
     def train(self) -> None:
         self.logger.record("train/gate_open", int(self._gate_open))
-        if self._gate_open:
-            with self._bc_in_ppo_minibatches():
-                super().train()  # PPO on the density reward (second term of Eq. 4) plus the BC term
-        else:
+        if self._gate_open and self.use_density_reward:
+            if self.bc_coef > 0:
+                with self._bc_in_ppo_minibatches():
+                    super().train()  # PPO on the density reward (second term of Eq. 4) plus the BC term
+            else:
+                super().train()  # density_only: PPO alone
+        elif self.bc_coef > 0:
+            # a closed gate, or bc_only: BC alone; bc_only's open iterations take the expert pairs PPO's
+            # minibatches would have carried (same steps and batch), so only the density term differs
             self._update_learning_rate(self.policy.optimizer)
-            self._train_bc()
+            if self._gate_open:
+                self._train_bc(steps=self._n_ppo_minibatches(), batch_size=self.batch_size)
+            else:
+                self._train_bc()
+        # (bc_coef == 0 with the gate closed: nothing to train; no optimizer step, so Adam's momentum stays put)
         self.logger.record("train/slil_iteration", self.slil_iteration)
+
+    def _n_ppo_minibatches(self) -> int:
+        return self.n_epochs * -(-self.n_steps * self.n_envs // self.batch_size)
 
     @contextlib.contextmanager
     def _bc_in_ppo_minibatches(self):
@@ -204,7 +258,7 @@ class SLIL(PPO):
         """
         # Every minibatch's expert pairs drawn, gathered and normalized up front: per-call work is what costs on a
         # CPU.  (VecNormalize's statistics do not change during train().)
-        n_minibatches = self.n_epochs * -(-self.n_steps * self.n_envs // self.batch_size)
+        n_minibatches = self._n_ppo_minibatches()
         index = np.random.randint(0, len(self._expert_obs), size=n_minibatches * self.batch_size)
         expert_obs, expert_acts = self._expert_batch(index)
         batches_obs = expert_obs.reshape(n_minibatches, self.batch_size, *expert_obs.shape[1:])
@@ -247,16 +301,21 @@ class SLIL(PPO):
             acts_t = th.as_tensor(acts, dtype=th.float32, device=self.device)
         return obs_t, acts_t
 
-    def _train_bc(self) -> None:
-        """The first term of Eq. 4: gradient steps on −bc_coef · log π(a_E | s_E) over expert minibatches."""
+    def _train_bc(self, steps: Optional[int] = None, batch_size: Optional[int] = None) -> None:
+        """The first term of Eq. 4: gradient steps on −bc_coef · log π(a_E | s_E) over expert minibatches.
+
+        By default ``bc_steps`` steps of ``bc_batch_size`` pairs: large BC batches and fewer steps, because on a
+        CPU a step's cost is mostly per-call overhead; that keeps the BC term's share of an iteration small
+        while it sees as many samples as PPO's epochs do.
+        """
         self.policy.set_training_mode(True)
-        # Large BC batches and fewer steps: on a CPU a step's cost is mostly per-call overhead, so this keeps the
-        # BC term's share of an iteration small while it sees as many samples as PPO does.
-        samples = self.n_epochs * self.n_steps * self.n_envs
-        steps = self.bc_steps if self.bc_steps is not None else max(1, -(-samples // self.bc_batch_size))
+        batch_size = batch_size or self.bc_batch_size
+        if steps is None:
+            samples = self.n_epochs * self.n_steps * self.n_envs
+            steps = self.bc_steps if self.bc_steps is not None else max(1, -(-samples // batch_size))
         losses = []
         for _ in range(steps):
-            index = np.random.randint(0, len(self._expert_obs), size=self.bc_batch_size)
+            index = np.random.randint(0, len(self._expert_obs), size=batch_size)
             obs, acts = self._expert_batch(index)
             _, log_prob, _ = self.policy.evaluate_actions(obs, acts)
             loss = -self.bc_coef * log_prob.mean()

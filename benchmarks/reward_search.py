@@ -1,0 +1,152 @@
+"""Which density reward lets PPO learn from the flow alone? (density-reward issue, item 2)
+
+Trains SLIL variants — above all ``bc_coef=0``, the density reward alone, where a reward that pays for dying or
+that is flat off the expert's manifold shows at once — and evaluates them with the env's true reward on env
+seeds that no training run uses (10,000 + 100·seed + episode; training envs are seeded from ``seed``).
+One row per (task, variant, seed, evaluation point) goes to ``results/reward_search.csv`` when the run
+finishes; a finished (task, variant, seed, package) is skipped on rerun.
+
+    python benchmarks/reward_search.py --env Walker2d-v4 --variant density_soft --seed 0 --timesteps 500000
+    python benchmarks/reward_search.py --report-only
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+from common import RESULTS_DIR, append_row, code_version, read_rows, write_section
+
+CSV = RESULTS_DIR / "reward_search.csv"
+
+#: variant name -> SLIL keyword arguments (on top of hyperparams/slil.yml)
+VARIANTS = {
+    "density_soft": {"bc_coef": 0.0, "reward": "soft"},
+    "density_soft_no_absorbing": {"bc_coef": 0.0, "reward": "soft", "absorbing": False},
+    "density_calibrated": {"bc_coef": 0.0, "reward": "calibrated"},
+    "density_calibrated_floor0": {"bc_coef": 0.0, "reward": "calibrated", "reward_min": 0.0},
+    "density_raw": {"bc_coef": 0.0, "reward": "raw"},
+    "slil_soft": {"reward": "soft"},
+    "slil_calibrated": {"reward": "calibrated"},
+    "bc_only": {"use_density_reward": False},
+}
+
+EVAL_SEED_BASE = 10_000
+
+
+def eval_seed(seed: int) -> int:
+    """First env seed of a run's evaluation episodes: far from every training seed (those are < 1,000)."""
+    assert 0 <= seed < 100, "training seeds must stay below 100 so evaluation seeds never meet them"
+    return EVAL_SEED_BASE + 100 * seed
+
+
+def zoo_entry(env_id: str):
+    """SLIL kwargs, n_envs and VecNormalize kwargs (or None) from hyperparams/slil.yml."""
+    import yaml
+
+    from sb3_slil.zoo import HYPERPARAMS
+
+    entry = dict(yaml.safe_load(HYPERPARAMS.read_text())[env_id])
+    normalize = entry.pop("normalize", False)
+    if isinstance(normalize, str):
+        import ast
+
+        normalize = ast.literal_eval(normalize)
+    normalize = (dict(normalize) if isinstance(normalize, dict) else {}) if normalize else None
+    for key in ("n_timesteps", "policy"):
+        entry.pop(key, None)
+    return entry, int(entry.pop("n_envs", 1)), normalize
+
+
+def run(env_id: str, variant: str, seed: int, timesteps: int, eval_every: int, n_eval: int,
+        n_demonstrations) -> list:
+    from first_result import _evaluate, _scaled
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_slil import SLIL
+
+    entry, n_envs, normalize = zoo_entry(env_id)
+    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed)
+    if normalize is not None:
+        venv = VecNormalize(venv, **normalize)
+    model = SLIL("MlpPolicy", venv, seed=seed, device="cpu", n_demonstrations=n_demonstrations,
+                 **{**entry, **VARIANTS[variant]})
+    rows, started = [], time.perf_counter()
+    while model.num_timesteps < timesteps:
+        model.learn(eval_every, reset_num_timesteps=False)
+        normalizer = model.get_vec_normalize_env()
+        if normalizer is not None:
+            normalizer.training = False
+        last = model.num_timesteps >= timesteps
+        result = _evaluate(model, env_id, 2 * n_eval if last else n_eval, eval_seed(seed), normalizer)
+        if normalizer is not None:
+            normalizer.training = True
+        rows.append({"env_id": env_id, "variant": variant, "seed": seed, "n_demonstrations": n_demonstrations or
+                     "all", "env_steps": model.num_timesteps, "mean_return": round(result["mean"], 2),
+                     "scaled_return": round(_scaled(env_id, result["mean"]), 4),
+                     "mean_length": result["mean_length"], "eval_episodes": result["episodes"],
+                     "wall_s": round(time.perf_counter() - started, 1), "package": code_version()["package"],
+                     "code": code_version()["commit"]})
+        print(rows[-1], flush=True)
+    return rows
+
+
+def report() -> None:
+    rows = read_rows(CSV)
+    final = {}
+    for row in rows:
+        key = (row["env_id"], row["variant"], row["n_demonstrations"], row["package"], row["seed"])
+        if key not in final or int(row["env_steps"]) > int(final[key]["env_steps"]):
+            final[key] = row
+    groups = {}
+    for (env_id, variant, n_demos, package, _), row in final.items():
+        groups.setdefault((env_id, variant, n_demos, package), []).append(row)
+    lines = ["| task | variant | demos | package | seeds | env steps | scaled return (final, 40 unseen-seed "
+             "episodes; mean ± std over seeds) | mean episode length |", "|---|---|---:|---|---:|---:|---:|---:|"]
+    for (env_id, variant, n_demos, package), group in sorted(groups.items()):
+        scaled = [float(r["scaled_return"]) for r in group]
+        lengths = [float(r["mean_length"]) for r in group]
+        steps = min(int(r["env_steps"]) for r in group)
+        lines.append(f"| {env_id} | {variant} | {n_demos} | {package} | {len(group)} | {steps:,} | "
+                     f"{np.mean(scaled):.2f} ± {np.std(scaled):.2f} | {np.mean(lengths):.0f} |")
+    lines += ["", "Variants (SLIL keyword arguments on top of `hyperparams/slil.yml`): " + "; ".join(
+        f"`{name}` = `{kwargs}`" for name, kwargs in VARIANTS.items()) + ". Evaluation: deterministic policy, "
+        "the env's true reward, env seeds from 10,000 + 100·seed (training seeds are below 100). Raw rows, "
+        "with the learning curve of each run: `benchmarks/results/reward_search.csv`."]
+    write_section("reward_search", "Density reward: which transform lets PPO learn from the flow alone "
+                  "(density-reward issue)", lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", action="append", default=None)
+    parser.add_argument("--variant", action="append", default=None, choices=sorted(VARIANTS))
+    parser.add_argument("--seed", action="append", type=int, default=None)
+    parser.add_argument("--timesteps", type=int, default=500_000)
+    parser.add_argument("--eval-every", type=int, default=50_000)
+    parser.add_argument("--eval-episodes", type=int, default=20, help="per evaluation point (twice at the end)")
+    parser.add_argument("--n-demonstrations", type=int, default=None)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--report-only", action="store_true")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    if not args.report_only:
+        done = {(r["env_id"], r["variant"], int(r["seed"]), r["n_demonstrations"], r["package"])
+                for r in read_rows(CSV) if int(r["env_steps"]) >= args.timesteps}
+        for env_id in args.env or ["Walker2d-v4"]:
+            for variant in args.variant or ["density_soft"]:
+                for seed in args.seed or [0]:
+                    key = (env_id, variant, seed, str(args.n_demonstrations or "all"), code_version()["package"])
+                    if key in done:
+                        continue
+                    for row in run(env_id, variant, seed, args.timesteps, args.eval_every, args.eval_episodes,
+                                   args.n_demonstrations):
+                        append_row(CSV, row)
+    report()
+
+
+if __name__ == "__main__":
+    main()
