@@ -42,51 +42,32 @@ def eval_seed(seed: int) -> int:
     return EVAL_SEED_BASE + 100 * seed
 
 
-def zoo_entry(env_id: str):
-    """SLIL kwargs, n_envs and VecNormalize kwargs (or None) from hyperparams/slil.yml."""
-    import yaml
-
-    from sb3_slil.zoo import HYPERPARAMS
-
-    entry = dict(yaml.safe_load(HYPERPARAMS.read_text())[env_id])
-    normalize = entry.pop("normalize", False)
-    if isinstance(normalize, str):
-        import ast
-
-        normalize = ast.literal_eval(normalize)
-    normalize = (dict(normalize) if isinstance(normalize, dict) else {}) if normalize else None
-    for key in ("n_timesteps", "policy"):
-        entry.pop(key, None)
-    return entry, int(entry.pop("n_envs", 1)), normalize
-
-
 def run(env_id: str, variant: str, seed: int, timesteps: int, eval_every: int, n_eval: int,
         n_demonstrations) -> list:
-    from first_result import _evaluate, _scaled
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
     from sb3_slil import SLIL
+    from sb3_slil.common.zoo_config import slil_config
+    from sb3_slil.experts.evaluation import evaluate_learner
 
-    entry, n_envs, normalize = zoo_entry(env_id)
-    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed)
-    if normalize is not None:
-        venv = VecNormalize(venv, **normalize)
-    model = SLIL("MlpPolicy", venv, seed=seed, device="cpu", n_demonstrations=n_demonstrations,
-                 **{**entry, **VARIANTS[variant]})
+    config = slil_config(env_id)
+    venv = make_vec_env(env_id, n_envs=config.n_envs, seed=seed)
+    if config.normalize_kwargs is not None:
+        venv = VecNormalize(venv, **config.normalize_kwargs)
+    model = SLIL(config.policy, venv, seed=seed, device="cpu", n_demonstrations=n_demonstrations,
+                 **{**config.algo_kwargs, **VARIANTS[variant]})
     rows, started = [], time.perf_counter()
     while model.num_timesteps < timesteps:
         model.learn(eval_every, reset_num_timesteps=False)
-        normalizer = model.get_vec_normalize_env()
-        if normalizer is not None:
-            normalizer.training = False
         last = model.num_timesteps >= timesteps
-        result = _evaluate(model, env_id, 2 * n_eval if last else n_eval, eval_seed(seed), normalizer)
-        if normalizer is not None:
-            normalizer.training = True
+        result = evaluate_learner(model, env_id, 2 * n_eval if last else n_eval, eval_seed(seed),
+                                  model.get_vec_normalize_env())
+        extra = {key: (round(value, 4) if isinstance(value, float) else " ".join(map(str, value)))
+                 for key, value in result.items() if key in ("final_distance", "near_target", "mode_frequencies")}
         rows.append({"env_id": env_id, "variant": variant, "seed": seed, "n_demonstrations": n_demonstrations or
-                     "all", "env_steps": model.num_timesteps, "mean_return": round(result["mean"], 2),
-                     "scaled_return": round(_scaled(env_id, result["mean"]), 4),
+                     "all", "env_steps": model.num_timesteps, "mean_return": round(result["mean_return"], 2),
+                     "scaled_return": round(result["scaled_return"], 4), **extra,
                      "mean_length": result["mean_length"], "eval_episodes": result["episodes"],
                      "wall_s": round(time.perf_counter() - started, 1), "package": code_version()["package"],
                      "code": code_version()["commit"]})
