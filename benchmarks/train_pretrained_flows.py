@@ -5,6 +5,9 @@ row per task is appended to ``results/pretrained_flows.csv``: training wall time
 the regenerated test split and latent EMD.  A rerun skips tasks whose flow exists (``--force`` retrains).
 
     python benchmarks/train_pretrained_flows.py [--env ID ...] [--iterations 2000] [--force]
+
+Validation holds out whole trajectories (``DCNF.fit(..., groups=...)``); flows trained before that held out
+single states (their ``training.validation_split`` is absent).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from sb3_slil.metrics import (
     latent_emd,
     marginal_latent_emd,
     test_log_likelihood,
+    trajectory_groups,
     trajectory_states,
 )
 from sb3_slil.tasks import TASK_IDS
@@ -42,11 +46,13 @@ def main() -> None:
     envs = [e for e in (args.env or TASK_IDS) if bundled_path(e).is_file()]
     todo = [e for e in envs if args.force or not pretrained_path(e).is_file()]
     for env_id in tqdm(todo, desc="pretrained flows"):
-        train = trajectory_states(load_demonstrations(env_id), include_last=True)
-        flow = DCNF(train.shape[1], seed=0, device="cpu")
-        flow.extra_metadata = {"env_id": env_id, "n_trajectories": len(load_demonstrations(env_id))}
+        trajectories = load_demonstrations(env_id)
+        train = trajectory_states(trajectories, include_last=True)
+        flow = DCNF(train.shape[1], seed=0, device="cpu", env_id=env_id)
+        flow.extra_metadata = {"n_trajectories": len(trajectories)}
         started = time.perf_counter()
-        flow.fit(train, n_iterations=args.iterations, progress_bar=False)
+        flow.fit(train, n_iterations=args.iterations, progress_bar=False,
+                 groups=trajectory_groups(trajectories, include_last=True))
         wall = time.perf_counter() - started
         flow.save(pretrained_path(env_id))
         test = trajectory_states(load_demonstrations(env_id, "test"), include_last=True)

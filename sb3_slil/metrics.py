@@ -86,6 +86,13 @@ def trajectory_states(trajectories: Sequence, include_last: bool = False) -> np.
     return np.concatenate([t.obs if include_last else t.obs[:-1] for t in trajectories])
 
 
+def trajectory_groups(trajectories: Sequence, include_last: bool = False) -> np.ndarray:
+    """The index of the trajectory each row of ``trajectory_states(trajectories, include_last)`` comes from:
+    what ``DCNF.fit(states, groups=...)`` needs to hold out whole trajectories."""
+    lengths = [len(t.obs) if include_last else len(t.obs) - 1 for t in trajectories]
+    return np.repeat(np.arange(len(lengths)), lengths)
+
+
 def mode_frequencies(modes: Sequence[int], n_modes: int, ignore: Optional[int] = -1) -> np.ndarray:
     """Share of episodes that ended in each mode (paper Fig. 1, 7)."""
     modes = np.asarray(modes)

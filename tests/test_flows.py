@@ -308,7 +308,8 @@ def test_cli_train_evaluate_info(tmp_path):
     assert train.returncode == 0, train.stderr
     info = subprocess.run([*cli, "info", str(out)], capture_output=True, text=True, check=True)
     meta = json.loads(info.stdout)
-    assert meta["extra"] == {"env_id": "CartPole-v1", "n_trajectories": 2} and meta["architecture"]["dim"] == 4
+    assert meta["env_id"] == "CartPole-v1" and meta["extra"] == {"n_trajectories": 2}
+    assert meta["architecture"]["dim"] == 4 and meta["training"]["validation_split"] == "trajectory"
     evaluate = subprocess.run([*cli, "evaluate", str(out), "--env", "CartPole-v1", "--n-test", "50",
                                "--emd-points", "200"], capture_output=True, text=True)
     assert evaluate.returncode == 0, evaluate.stderr
@@ -316,4 +317,8 @@ def test_cli_train_evaluate_info(tmp_path):
     assert np.isfinite(result["test_log_likelihood"]) and result["emd_points"] == 200
     wrong = subprocess.run([*cli, "evaluate", str(out), "--env", "sb3_slil/Reacher1-v0"], capture_output=True,
                            text=True)
-    assert wrong.returncode == 2 and "flow is for 4-dimensional states" in wrong.stderr
+    assert wrong.returncode == 2 and "made for CartPole-v1, not sb3_slil/Reacher1-v0" in wrong.stderr
+    assert len(wrong.stderr.strip().splitlines()) == 1
+    other = subprocess.run([*cli, "evaluate", str(out), "--env", "sb3_slil/Reacher1-v0", "--allow-other-env"],
+                           capture_output=True, text=True)
+    assert other.returncode == 2 and "flow is for 4-dimensional states" in other.stderr

@@ -1,4 +1,8 @@
-"""Atomic file writes: a killed save must never leave a truncated file where a good one was (DESIGN §5)."""
+"""Atomic file writes: a killed save must never leave a truncated file where a good one was.
+
+SB3's own saves are not atomic (a killed save leaves a truncated zip), so every file the package writes — flows,
+models, results — goes to a temporary file in the same folder and is moved into place with one ``os.replace``.
+"""
 
 from __future__ import annotations
 
@@ -19,19 +23,32 @@ def atomic_path(path: PathLike, suffix: str = "") -> Iterator[Path]:
         SB3 adds ``.zip`` when it is missing).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{suffix}", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{suffix}", dir=path.parent)
+    except OSError as exc:
+        raise _naming(exc, path) from None
     os.close(fd)
-    tmp = Path(tmp)
+    tmp = Path(tmp_name)
     umask = os.umask(0)
     os.umask(umask)
     try:
         yield tmp
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give the permissions a plain open() would
         os.replace(tmp, path)
+    except OSError as exc:
+        if exc.filename in (str(tmp), tmp) or exc.filename2 in (str(tmp), tmp):
+            raise _naming(exc, path) from None
+        raise
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+
+
+def _naming(exc: OSError, path: Path) -> OSError:
+    """The same kind of error, naming the file the caller asked for rather than our temporary one (which the
+    caller never heard of and which is gone by the time they read the message)."""
+    return type(exc)(exc.errno, exc.strerror or str(exc), str(path))
 
 
 def write_text_atomic(path: PathLike, text: str) -> None:

@@ -2,39 +2,51 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
 
-from sb3_slil.common.cli import run_command
+from sb3_slil.common.cli import (
+    ArgumentParser,
+    non_negative_float,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    run_command,
+)
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.flows.noise import VARIANTS
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m sb3_slil.flows", description=__doc__)
+def _parser() -> ArgumentParser:
+    parser = ArgumentParser(prog="python -m sb3_slil.flows", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     train = sub.add_parser("train", help="fit a flow to the bundled training demonstrations of a task")
     train.add_argument("--env", required=True, help="task id, e.g. Walker2d-v4")
-    train.add_argument("--variant", choices=["dcnf", "cnf", "softflow"], default="dcnf")
-    train.add_argument("--n-trajectories", type=int, default=None, help="first N bundled trajectories (all)")
+    train.add_argument("--variant", choices=VARIANTS, default="dcnf")
+    train.add_argument("--n-trajectories", type=positive_int, default=None,
+                       help="first N bundled trajectories (all)")
     train.add_argument("--out", type=Path, required=True, help="flow zip to write")
-    train.add_argument("--iterations", type=int, default=2000, help="L, training iterations")
-    train.add_argument("--batch-size", type=int, default=512)
-    train.add_argument("--learning-rate", type=float, default=1e-3)
-    train.add_argument("--hidden", type=int, nargs="+", default=[256], help="hidden widths of the ODE network")
-    train.add_argument("--sigma-start", type=float, default=0.5, help="σ_1 in standardized units")
-    train.add_argument("--steps", type=int, default=4, help="RK4 steps per solve")
+    train.add_argument("--iterations", type=positive_int, default=2000, help="L, training iterations")
+    train.add_argument("--batch-size", type=positive_int, default=512)
+    train.add_argument("--learning-rate", type=positive_float, default=1e-3)
+    train.add_argument("--hidden", type=positive_int, nargs="+", default=[256],
+                       help="hidden widths of the ODE network")
+    train.add_argument("--sigma-start", type=non_negative_float, default=0.5, help="σ_1 in standardized units")
+    train.add_argument("--steps", type=positive_int, default=4, help="RK4 steps per solve")
     train.add_argument("--divergence", choices=["exact", "hutchinson"], default="exact")
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--seed", type=non_negative_int, default=0)
     train.add_argument("--no-progress", action="store_true")
 
     evaluate = sub.add_parser("evaluate", help="test log-likelihood and latent EMD on held-out expert states")
     evaluate.add_argument("path", type=Path)
     evaluate.add_argument("--env", required=True)
-    evaluate.add_argument("--n-test", type=int, default=50, help="held-out trajectories (regenerated, cached)")
-    evaluate.add_argument("--emd-points", type=int, default=2000)
+    evaluate.add_argument("--n-test", type=positive_int, default=50,
+                          help="held-out trajectories (regenerated, cached)")
+    evaluate.add_argument("--emd-points", type=positive_int, default=2000)
+    evaluate.add_argument("--allow-other-env", action="store_true",
+                          help="evaluate a flow made for another task on this one's states")
 
     info = sub.add_parser("info", help="print a flow zip's metadata")
     info.add_argument("path", type=Path)
@@ -51,25 +63,29 @@ def _run(args) -> None:
         from sb3_slil.experts.demonstrations import load_demonstrations
         from sb3_slil.flows.cnf import SolverConfig
         from sb3_slil.flows.dcnf import DCNF
-        from sb3_slil.metrics import trajectory_states
+        from sb3_slil.metrics import trajectory_groups, trajectory_states
 
-        states = trajectory_states(load_demonstrations(args.env, "train", args.n_trajectories),
-                                   include_last=True)
+        trajectories = load_demonstrations(args.env, "train", args.n_trajectories)
+        states = trajectory_states(trajectories, include_last=True)
         flow = DCNF(states.shape[1], variant=args.variant, hidden_dims=args.hidden,
                     sigma_start=args.sigma_start, solver=SolverConfig("rk4", n_steps=args.steps),
-                    train_divergence=args.divergence, seed=args.seed)
-        flow.extra_metadata = {"env_id": args.env, "n_trajectories": args.n_trajectories}
+                    train_divergence=args.divergence, seed=args.seed, env_id=args.env)
+        flow.extra_metadata = {"n_trajectories": len(trajectories)}
         flow.fit(states, n_iterations=args.iterations, batch_size=args.batch_size,
-                 learning_rate=args.learning_rate, progress_bar=not args.no_progress)
+                 learning_rate=args.learning_rate, progress_bar=not args.no_progress,
+                 groups=trajectory_groups(trajectories, include_last=True))
         flow.save(args.out)
         print(f"{flow} -> {args.out} (best held-out log-likelihood "
               f"{flow.training_summary['best_val_log_prob']:.3f})")
     elif args.command == "evaluate":
+        from sb3_slil.common.env_ids import check_same_env
         from sb3_slil.experts.demonstrations import load_demonstrations
         from sb3_slil.flows.dcnf import DCNF
         from sb3_slil.metrics import latent_emd, test_log_likelihood, trajectory_states
 
         flow = DCNF.load(args.path)
+        check_same_env(flow.env_id, args.env, f"flow {args.path}", args.allow_other_env,
+                       override="--allow-other-env")
         states = trajectory_states(load_demonstrations(args.env, "test", args.n_test), include_last=True)
         if states.shape[1] != flow.dim:
             raise SLILInputError(f"{args.path}: flow is for {flow.dim}-dimensional states, {args.env} has "

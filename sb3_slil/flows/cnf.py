@@ -5,11 +5,14 @@ Time runs from data (t = 0) to latent (t = 1).  With z(0) = x, the instantaneous
 
 Solvers: a fixed-grid one (``rk4`` by default, ``n_steps`` steps — its cost is bounded by construction, which
 is what the hot path uses) or an adaptive one (``dopri5`` with ``rtol``/``atol``), bounded by ``max_nfe``.
+Both bounds are themselves bounded (:data:`MAX_N_STEPS`, :data:`MAX_NFE`): a flow zip names its solver, and a
+file asking for 10⁷ steps would otherwise run for seconds and then fail to allocate the time grid.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass
 from typing import Tuple
 
@@ -17,10 +20,15 @@ import torch
 from torch import nn
 from torchdiffeq import odeint
 
+from sb3_slil.common.errors import SLILInputError
 from sb3_slil.flows.odefunc import ODEFunction
 
 FIXED_GRID = ("euler", "midpoint", "rk4")
 ADAPTIVE = ("dopri5", "bosh3", "adaptive_heun", "dopri8")
+#: most steps a fixed-grid solve may take (the shipped flows take 4; a reference solve a few hundred)
+MAX_N_STEPS = 1000
+#: most function evaluations any solve may be allowed (an adaptive reference solve needs a few thousand)
+MAX_NFE = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -32,10 +40,16 @@ class SolverConfig:
     max_nfe: int = 10_000
 
     def __post_init__(self):
-        if self.method not in FIXED_GRID + ADAPTIVE:
-            raise ValueError(f"solver must be one of {FIXED_GRID + ADAPTIVE}, got {self.method!r}")
-        if self.n_steps < 1:
-            raise ValueError(f"n_steps must be >= 1, got {self.n_steps}")
+        if not isinstance(self.method, str) or self.method not in FIXED_GRID + ADAPTIVE:
+            raise SLILInputError(f"solver method must be one of {FIXED_GRID + ADAPTIVE}, got {self.method!r}")
+        for name, limit in (("n_steps", MAX_N_STEPS), ("max_nfe", MAX_NFE)):
+            value = getattr(self, name)
+            if not isinstance(value, numbers.Integral) or isinstance(value, bool) or not 1 <= value <= limit:
+                raise SLILInputError(f"solver {name} must be a whole number from 1 to {limit}, got {value!r}")
+        for name in ("rtol", "atol"):
+            value = getattr(self, name)
+            if not isinstance(value, numbers.Real) or isinstance(value, bool) or not 0 < value <= 1:
+                raise SLILInputError(f"solver {name} must be a number in (0, 1], got {value!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -1,4 +1,5 @@
-"""DCNF: the expert state density log P_E(s) of SLIL's first stage (paper §4.2, Alg. 1).
+"""DCNF: the expert state density log P_E(s) of SLIL's first stage (§4.2 and Alg. 1 of "SLIL: Stabilized
+Likelihood-based Imitation Learning", ICLR 2022 submission on OpenReview).
 
 A continuous normalizing flow on standardized states, trained by maximum likelihood on perturbed states
 s + ε, ε ~ N(0, σ_i² I), with σ_i falling linearly over the L iterations (``variant="dcnf"``).  The same class
@@ -9,8 +10,10 @@ from __future__ import annotations
 
 import copy
 import math
+import numbers
 import time
-from typing import Any, Dict, List, Optional, Sequence, Union
+import warnings
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import torch
@@ -26,6 +29,11 @@ from sb3_slil.flows.odefunc import ODEFunction, ODENet
 ArrayLike = Union[np.ndarray, torch.Tensor]
 
 
+def _check_count(name: str, value: Any) -> None:
+    if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < 1:
+        raise SLILInputError(f"{name} must be a whole number >= 1, got {value!r}")
+
+
 class DCNF:
     """Denoising continuous normalizing flow over states of dimension ``dim``.
 
@@ -38,13 +46,19 @@ class DCNF:
         inference always uses the exact trace.
     :param device: SB3's device argument (``"auto"`` picks CUDA when present).
     :param seed: seeds weights, batches and noise: seeded training is deterministic on CPU.
+    :param env_id: the task whose expert states the flow models; saved in the zip, so that a flow made for one
+        task is not used for another one with the same observation space (``check_same_env``).
     """
 
     def __init__(self, dim: int, variant: str = "dcnf", hidden_dims: Sequence[int] = (256,),
                  sigma_start: float = 0.5, solver: Optional[SolverConfig] = None,
-                 train_divergence: str = "exact", device: Union[str, torch.device] = "auto", seed: int = 0):
-        if dim < 1:
-            raise ValueError(f"dim must be >= 1, got {dim}")
+                 train_divergence: str = "exact", device: Union[str, torch.device] = "auto", seed: int = 0,
+                 env_id: Optional[str] = None):
+        if not isinstance(dim, numbers.Integral) or isinstance(dim, bool) or dim < 1:
+            raise SLILInputError(f"dim must be a whole number >= 1, got {dim!r}")
+        if env_id is not None and not isinstance(env_id, str):
+            raise SLILInputError(f"env_id must be a task id string or None, got {env_id!r}")
+        self.env_id = env_id
         self.dim, self.variant, self.hidden_dims = int(dim), variant, tuple(int(h) for h in hidden_dims)
         self.sigma_start = float(sigma_start)
         NoiseSchedule(variant, self.sigma_start, 1)  # validates variant and sigma
@@ -62,12 +76,18 @@ class DCNF:
         self.history: List[Dict[str, float]] = []
         self.training_summary: Dict[str, Any] = {}
         self.calibration: Optional[Dict[str, float]] = None
-        #: what the flow was trained on (env id, number of trajectories, ...): saved under "extra" in the zip
+        #: what else the caller wants kept (number of trajectories, ...): saved under "extra" in the zip
         self.extra_metadata: Dict[str, Any] = {}
         self.last_nfe = 0
 
     # ----------------------------------------------------------------------------------------------- inputs
     def _as_tensor(self, states: ArrayLike, what: str = "states") -> torch.Tensor:
+        """Any array-like (numpy, torch, nested lists) as a float32 (n, dim) tensor on the flow's device."""
+        if not isinstance(states, torch.Tensor):
+            try:
+                states = np.asarray(states, dtype=np.float32)
+            except (TypeError, ValueError) as exc:  # ragged lists, strings, objects
+                raise SLILInputError(f"{what} are not an array of numbers ({exc})") from None
         tensor = torch.as_tensor(states, dtype=torch.float32, device=self.device)
         if tensor.ndim == 1:
             tensor = tensor.unsqueeze(0)
@@ -136,25 +156,43 @@ class DCNF:
     def fit(self, states: ArrayLike, n_iterations: int = 2000, batch_size: int = 512, learning_rate: float = 1e-3,
             validation_states: Optional[ArrayLike] = None, validation_fraction: float = 0.1,
             eval_every: int = 100, patience: Optional[int] = 10, progress_bar: bool = True,
-            logger: Optional[Logger] = None) -> "DCNF":
+            logger: Optional[Logger] = None, groups: Optional[ArrayLike] = None) -> "DCNF":
         """Train on expert states (paper Alg. 1); keeps the weights with the best held-out log-likelihood.
 
         :param states: (n, dim) expert states.
+        :param n_iterations: L, the number of training iterations (at least 1).
         :param validation_states: held-out states; default: a ``validation_fraction`` split of ``states``.
+        :param validation_fraction: share of ``states`` held out when no ``validation_states`` are given.
         :param eval_every: iterations between held-out evaluations (and early-stopping checks).
         :param patience: stop after this many evaluations without improvement (``None``: never stop early).
         :param logger: an SB3 ``Logger``; logs ``flow/loss``, ``flow/sigma``, ``flow/nfe``, ``flow/val_log_prob``.
+        :param groups: (n,) the trajectory each state comes from (e.g.
+            :func:`sb3_slil.metrics.trajectory_groups`).  With it, the held-out split takes whole trajectories —
+            neighbouring states of one trajectory are nearly the same state, so a split by state would score the
+            flow on states it was trained on.  Without it (bare arrays), states are held out one by one at
+            random, and ``training_summary["validation_split"]`` says ``"state"``.
         """
+        _check_count("n_iterations", n_iterations)
+        _check_count("batch_size", batch_size)
+        _check_count("eval_every", eval_every)
+        if patience is not None:
+            _check_count("patience", patience)
+        if not isinstance(learning_rate, numbers.Real) or not math.isfinite(learning_rate) or learning_rate <= 0:
+            raise SLILInputError(f"learning_rate must be a finite number above 0, got {learning_rate!r}")
+        if not isinstance(validation_fraction, numbers.Real) or not 0 <= validation_fraction < 1:
+            raise SLILInputError(f"validation_fraction must be in [0, 1), got {validation_fraction!r}")
         data = self._as_tensor(states, "training states").cpu()
         if not torch.isfinite(data).all():
             raise SLILInputError("training states hold NaN or inf")
         generator = torch.Generator().manual_seed(self.seed)
-        if validation_states is None:
-            order = torch.randperm(len(data), generator=generator)
-            n_val = max(1, int(round(validation_fraction * len(data)))) if len(data) > 1 else 0
-            validation, data = data[order[:n_val]], data[order[n_val:]]
-        else:
+        if validation_states is not None:
+            if groups is not None:
+                raise SLILInputError("pass either validation_states or groups, not both")
             validation = self._as_tensor(validation_states, "validation states").cpu()
+            split = "given"
+        else:
+            held_out, kept, split = self._validation_split(len(data), validation_fraction, groups, generator)
+            validation, data = data[held_out], data[kept]
         mean = data.double().mean(0)
         std = data.double().std(0) if len(data) > 1 else torch.ones(self.dim, dtype=torch.float64)
         std = torch.where(std > 1e-6, std, torch.ones_like(std))  # constant features: leave unscaled
@@ -210,18 +248,48 @@ class DCNF:
             self.func.load_state_dict(best_state)
         self.calibrate(data)
         self.training_summary = {
-            "n_states": int(len(data)), "n_validation": int(len(validation)), "iterations": iteration,
+            "n_states": int(len(data)), "n_validation": int(len(validation)), "validation_split": split,
+            "iterations": iteration,
             "n_iterations": n_iterations, "batch_size": batch_size, "learning_rate": learning_rate,
             "best_val_log_prob": best_val if len(validation) else None, "seed": self.seed,
             "wall_time_s": round(time.perf_counter() - started, 2), "torch_threads": torch.get_num_threads(),
         }
         return self
 
+    @staticmethod
+    def _validation_split(n: int, fraction: float, groups: Optional[ArrayLike],
+                          generator: torch.Generator) -> Tuple[torch.Tensor, torch.Tensor, str]:
+        """Which of ``n`` states to hold out: whole groups (trajectories) when ``groups`` has two or more, else
+        single states; returns (held-out indices, training indices, ``"trajectory"`` or ``"state"``)."""
+        target = max(1, int(round(fraction * n))) if n > 1 else 0
+        if groups is not None:
+            labels = np.asarray(groups)
+            if labels.shape != (n,):
+                raise SLILInputError(f"groups has shape {labels.shape}, the training states need ({n},)")
+            unique, inverse = np.unique(labels, return_inverse=True)
+            if len(unique) >= 2:
+                sizes = np.bincount(inverse)
+                chosen, count = [], 0
+                # whole groups in seeded random order until the held-out share is reached; one group stays
+                for g in torch.randperm(len(unique), generator=generator).tolist():
+                    if count >= target or len(chosen) == len(unique) - 1:
+                        break
+                    chosen.append(g)
+                    count += int(sizes[g])
+                held = np.isin(inverse, chosen)
+                return (torch.as_tensor(np.flatnonzero(held)), torch.as_tensor(np.flatnonzero(~held)),
+                        "trajectory")
+            warnings.warn("groups name a single trajectory: holding out single states instead", stacklevel=3)
+        order = torch.randperm(n, generator=generator)  # the bare-array split (and its order) as it always was
+        return order[:target], order[target:], "state"
+
     def calibrate(self, expert_states: ArrayLike, low_quantile: float = 0.05, max_states: int = 20_000) -> dict:
         """Record where expert states fall under the flow: the ``low_quantile`` and median of their log-density.
 
-        The reward wrapper turns log P_E(s) into a reward relative to these two numbers (DESIGN §5), so that
-        states typical of the expert earn a positive reward.  ``fit`` calls this on the training states.
+        The reward wrapper turns log P_E(s) into a reward relative to these two numbers, so that states typical of
+        the expert earn a positive reward and a learner far from the expert still sees a bounded one (a raw
+        log-density, mostly negative, would pay it to end episodes early).  ``fit`` calls this on the training
+        states.
         """
         states = self._as_tensor(expert_states, "calibration states")
         if len(states) > max_states:

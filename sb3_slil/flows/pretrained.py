@@ -33,13 +33,14 @@ def train_pretrained(env_id: str, n_trajectories: Optional[int] = None, n_iterat
     of them by default).  Its metadata records the env id and the number of trajectories."""
     from sb3_slil.experts.demonstrations import load_demonstrations
     from sb3_slil.flows.dcnf import DCNF
-    from sb3_slil.metrics import trajectory_states
+    from sb3_slil.metrics import trajectory_groups, trajectory_states
 
     trajectories = load_demonstrations(env_id, n=n_trajectories)
     states = trajectory_states(trajectories, include_last=True)
-    flow = DCNF(states.shape[1], seed=PRETRAINED_SEED, device=device)
-    flow.extra_metadata = {"env_id": env_id, "n_trajectories": len(trajectories)}
-    return flow.fit(states, n_iterations=n_iterations, progress_bar=progress_bar)
+    flow = DCNF(states.shape[1], seed=PRETRAINED_SEED, device=device, env_id=env_id)
+    flow.extra_metadata = {"n_trajectories": len(trajectories)}
+    return flow.fit(states, n_iterations=n_iterations, progress_bar=progress_bar,
+                    groups=trajectory_groups(trajectories, include_last=True))
 
 
 def load_pretrained(env_id: str, device="auto", n_trajectories: Optional[int] = None, progress_bar: bool = True):
@@ -71,4 +72,8 @@ def load_pretrained(env_id: str, device="auto", n_trajectories: Optional[int] = 
     if not path.is_file():
         raise SLILInputError(f"no pretrained flow for {env_id}: {path} does not exist (train one with "
                              f"`python -m sb3_slil.flows train --env {env_id} --out {path}`)")
-    return DCNF.load(path, device)
+    from sb3_slil.common.env_ids import check_same_env
+
+    flow = DCNF.load(path, device)
+    check_same_env(flow.env_id, env_id, f"pretrained flow {path}")
+    return flow
