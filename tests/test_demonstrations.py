@@ -7,10 +7,12 @@ from imitation.data.types import TrajectoryWithRew
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.experts.demonstrations import (
     FORMAT_VERSION,
+    demonstrations_env_id,
     episode_modes,
     read_demonstrations,
     record_demonstrations,
     save_demonstrations,
+    validate_trajectories,
 )
 from sb3_slil.experts.policy import Expert, ExpertComponent
 
@@ -90,7 +92,7 @@ def test_nan_is_located(good_file):
         obs = data["obs"].copy()
     obs[8, 1] = np.nan
     _rewrite(good_file, obs=obs)
-    with pytest.raises(SLILInputError, match=r"field 'obs' holds NaN or inf at row 8 \(episode 1\)"):
+    with pytest.raises(SLILInputError, match=r"trajectory 1 field 'obs' holds NaN or inf at step 2"):
         read_demonstrations(good_file)
 
 
@@ -118,8 +120,13 @@ def test_action_space_must_match_env(tmp_path):
 
 
 def test_recorded_on_another_env(good_file):
-    with pytest.raises(SLILInputError, match="recorded on CartPole-v1, not Hopper-v4"):
+    with pytest.raises(SLILInputError, match="was made for CartPole-v1, not Hopper-v4"):
         read_demonstrations(good_file, "Hopper-v4")
+    assert demonstrations_env_id(good_file) == "CartPole-v1"
+    # deliberate transfer: the id may differ, but the file must still fit the other env's spaces
+    with pytest.warns(UserWarning, match="made for CartPole-v1, not Hopper-v4"), \
+            pytest.raises(SLILInputError, match=r"has shape \(4,\) per step, but Hopper-v4"):
+        read_demonstrations(good_file, "Hopper-v4", allow_other_env=True)
 
 
 def test_future_format_version(good_file):
@@ -170,3 +177,41 @@ def test_failed_record_leaves_the_previous_file(good_file, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         demos.save_demonstrations(good_file, "CartPole-v1", _trajectories(n=1), [-1], 0)
     assert good_file.read_bytes() == before
+
+
+def _with(trajectory, **fields):
+    values = dict(obs=trajectory.obs, acts=trajectory.acts, infos=None, terminal=True, rews=trajectory.rews)
+    values.update(fields)
+    return TrajectoryWithRew(**values)
+
+
+@pytest.mark.parametrize("field, row", [("obs", 3), ("acts", 0), ("rews", 4)])
+def test_in_memory_trajectories_get_the_file_checks(field, row):
+    """A trajectory list used to skip the NaN/inf checks that files get (issue 11, item 3)."""
+    trajectories = _trajectories(discrete=False)
+    values = getattr(trajectories[2], field).astype(np.float32).copy()
+    values[row] = np.inf if field == "acts" else np.nan
+    trajectories[2] = _with(trajectories[2], **{field: values})
+    message = rf"^demos: trajectory 2 field '{field}' holds NaN or inf at step {row}$"
+    with pytest.raises(SLILInputError, match=message):
+        validate_trajectories(trajectories, "demos")
+
+
+def test_in_memory_trajectories_must_fit_the_spaces():
+    import gymnasium as gym
+
+    assert len(validate_trajectories(iter(_trajectories()), "demos", env_id="CartPole-v1")) == 3
+    with pytest.raises(SLILInputError, match=r"trajectory 0 field 'obs' has shape \(5,\) per step, but CartPole"):
+        validate_trajectories(_trajectories(obs_dim=5), "demos", env_id="CartPole-v1")
+    with pytest.raises(SLILInputError, match="trajectory 0 field 'acts' must hold integer actions"):
+        validate_trajectories(_trajectories(discrete=False), "demos", env_id="CartPole-v1")
+    box = gym.spaces.Box(-1, 1, (3,))
+    with pytest.raises(SLILInputError, match=r"trajectory 0 field 'acts' has shape \(2,\) per step, but the env"):
+        validate_trajectories(_trajectories(discrete=False), "demos", action_space=box)
+    mixed = _trajectories() + _trajectories(n=1, obs_dim=6)
+    with pytest.raises(SLILInputError, match=r"trajectory 3 field 'obs' has shape \(6,\) per step, trajectory 0"):
+        validate_trajectories(mixed, "demos")
+    with pytest.raises(SLILInputError, match="demos: no trajectories"):
+        validate_trajectories([], "demos")
+    with pytest.raises(SLILInputError, match="trajectory 1 is a dict, not an imitation Trajectory"):
+        validate_trajectories([_trajectories()[0], {"obs": 1}], "demos")

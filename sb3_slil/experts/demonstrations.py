@@ -18,6 +18,10 @@ seed           ()                  the seed it was recorded with
 
 The bundled training split (``load_demonstrations(env_id)``) ships in the package; the held-out test split is
 regenerated from the bundled expert with fixed seeds the first time it is asked for, and cached.
+
+:func:`validate_trajectories` is the one place where demonstrations are checked (finite numbers, shapes, the
+env's spaces), whether they come from a file or as a list of ``imitation`` trajectories; the file reader adds only
+what is particular to files (fields, row counts, format version, the recorded env id).
 """
 
 from __future__ import annotations
@@ -25,13 +29,14 @@ from __future__ import annotations
 import hashlib
 import zipfile
 from pathlib import Path
-from typing import List, Optional, Sequence, Union
+from typing import Iterable, List, Optional, Sequence, Union
 
 import gymnasium as gym
 import numpy as np
-from imitation.data.types import TrajectoryWithRew
+from imitation.data.types import Trajectory, TrajectoryWithRew
 
 from sb3_slil.common.atomic import atomic_path
+from sb3_slil.common.env_ids import check_same_env
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.common.paths import DATA_DIR, cache_dir, slug
 from sb3_slil.tasks import TASKS, get_task
@@ -68,52 +73,115 @@ def save_demonstrations(path: Union[str, Path], env_id: str, trajectories: Seque
     return path
 
 
-def _check_finite(path: Path, name: str, values: np.ndarray, lengths: np.ndarray, extra_rows: int) -> None:
-    if not np.issubdtype(values.dtype, np.number):
-        raise SLILInputError(f"{path}: field '{name}' has dtype {values.dtype}, expected numbers")
-    bad = ~np.isfinite(values.reshape(len(values), -1)).all(axis=1) if values.size else np.zeros(0, bool)
-    if bad.any():
-        row = int(np.argmax(bad))
-        ends = np.cumsum(lengths + extra_rows)
-        episode = int(np.searchsorted(ends, row, side="right"))
-        raise SLILInputError(f"{path}: field '{name}' holds NaN or inf at row {row} (episode {episode})")
+def _check_numbers(where: str, index: int, name: str, values) -> None:
+    if not isinstance(values, np.ndarray):
+        raise SLILInputError(f"{where}: trajectory {index} field '{name}' is a {type(values).__name__}, expected "
+                             f"a numpy array")
+    if not (np.issubdtype(values.dtype, np.number) or values.dtype == bool):
+        raise SLILInputError(f"{where}: trajectory {index} field '{name}' has dtype {values.dtype}, expected "
+                             f"numbers")
+    if values.size and not np.isfinite(values).all():
+        step = int(np.argmax(~np.isfinite(values.reshape(len(values), -1)).all(axis=1)))
+        raise SLILInputError(f"{where}: trajectory {index} field '{name}' holds NaN or inf at step {step}")
 
 
-def _check_spaces(path: Path, env_id: str, obs: np.ndarray, acts: np.ndarray) -> None:
-    env = gym.make(env_id)
-    obs_space, act_space = env.observation_space, env.action_space
-    env.close()
-    if obs.shape[1:] != obs_space.shape:
-        raise SLILInputError(f"{path}: field 'obs' has shape {obs.shape[1:]} per step, but {env_id} "
-                             f"observations have shape {obs_space.shape}")
-    if isinstance(act_space, gym.spaces.Discrete):
+def _check_spaces(where: str, index: int, obs: np.ndarray, acts: np.ndarray, observation_space: gym.Space,
+                  action_space: gym.Space, space_owner: str) -> None:
+    if observation_space is not None and observation_space.shape is not None \
+            and obs.shape[1:] != observation_space.shape:
+        raise SLILInputError(f"{where}: trajectory {index} field 'obs' has shape {obs.shape[1:]} per step, but "
+                             f"{space_owner} observations have shape {observation_space.shape}")
+    if action_space is None:
+        return
+    if isinstance(action_space, gym.spaces.Discrete):
         if acts.ndim != 1 or not np.issubdtype(acts.dtype, np.integer):
-            raise SLILInputError(f"{path}: field 'acts' must hold integer actions for {env_id}'s Discrete "
-                                 f"space, got dtype {acts.dtype} and shape {acts.shape[1:]} per step")
-        if acts.size and (acts.min() < act_space.start or acts.max() >= act_space.start + act_space.n):
-            raise SLILInputError(f"{path}: field 'acts' holds actions outside {env_id}'s {act_space}")
-    else:
-        if acts.shape[1:] != act_space.shape:
-            raise SLILInputError(f"{path}: field 'acts' has shape {acts.shape[1:]} per step, but {env_id} "
-                                 f"actions have shape {act_space.shape}")
+            raise SLILInputError(f"{where}: trajectory {index} field 'acts' must hold integer actions for "
+                                 f"{space_owner}'s Discrete space, got dtype {acts.dtype} and shape "
+                                 f"{acts.shape[1:]} per step")
+        if acts.size and (acts.min() < action_space.start or acts.max() >= action_space.start + action_space.n):
+            raise SLILInputError(f"{where}: trajectory {index} field 'acts' holds actions outside {space_owner}'s "
+                                 f"{action_space}")
+    elif action_space.shape is not None and acts.shape[1:] != action_space.shape:
+        raise SLILInputError(f"{where}: trajectory {index} field 'acts' has shape {acts.shape[1:]} per step, but "
+                             f"{space_owner} actions have shape {action_space.shape}")
 
 
-def read_demonstrations(path: Union[str, Path], env_id: Optional[str] = None) -> List[TrajectoryWithRew]:
-    """Read and validate a demonstration file; with ``env_id``, also check it matches that env's spaces.
+def _env_spaces(where: str, env_id: str):
+    try:
+        env = gym.make(env_id)
+    except Exception as exc:  # gymnasium's NameNotFound, missing dependencies, a broken custom env
+        raise SLILInputError(f"{where}: cannot make {env_id} to check the spaces ({type(exc).__name__}: {exc})") \
+            from None
+    spaces = env.observation_space, env.action_space
+    env.close()
+    return spaces
 
-    Every problem is one :class:`SLILInputError` line naming the file and the field at fault.
+
+def validate_trajectories(trajectories: Iterable[Trajectory], where: str,
+                          observation_space: Optional[gym.Space] = None, action_space: Optional[gym.Space] = None,
+                          env_id: Optional[str] = None) -> List[Trajectory]:
+    """Check demonstrations however they arrived (a file, a list built in memory) and return them as a list.
+
+    Every trajectory must be an ``imitation`` ``Trajectory`` with numpy ``obs`` (one row more than ``acts``) and
+    ``acts`` of at least one step, finite numbers in ``obs``, ``acts`` and ``rews`` (when it has rewards), the
+    same per-step shapes as the first trajectory, and — when spaces are known — observations of the observation
+    space's shape and actions that fit the action space (integers in range for ``Discrete``, the shape for
+    ``Box``).
+
+    :param trajectories: the demonstrations (any iterable; it is read once).
+    :param where: names their source in messages, e.g. the file path or ``"demonstrations"``.
+    :param observation_space: the observation space they must fit (default: ``env_id``'s, if given).
+    :param action_space: the action space they must fit (default: ``env_id``'s, if given).
+    :param env_id: a task whose spaces to use where none are passed, and to name in messages.
+    :raises SLILInputError: one line naming ``where``, the trajectory index and the field at fault.
     """
-    path = Path(path)
+    trajectories = list(trajectories)
+    if not trajectories:
+        raise SLILInputError(f"{where}: no trajectories")
+    if env_id is not None and (observation_space is None or action_space is None):
+        env_obs_space, env_act_space = _env_spaces(where, env_id)
+        observation_space = observation_space or env_obs_space
+        action_space = action_space or env_act_space
+    space_owner = env_id or "the env's"
+    first_obs_shape = first_act_shape = None
+    for i, t in enumerate(trajectories):
+        if not isinstance(t, Trajectory):
+            raise SLILInputError(f"{where}: trajectory {i} is a {type(t).__name__}, not an imitation Trajectory")
+        obs, acts = t.obs, t.acts
+        _check_numbers(where, i, "obs", obs)
+        _check_numbers(where, i, "acts", acts)
+        if isinstance(t, TrajectoryWithRew):
+            _check_numbers(where, i, "rews", t.rews)
+        if len(acts) < 1 or obs.ndim < 1 or len(obs) != len(acts) + 1:
+            raise SLILInputError(f"{where}: trajectory {i} has {len(obs)} observations and {len(acts)} actions "
+                                 f"(it needs at least one action and one observation more than actions)")
+        if first_obs_shape is None:
+            first_obs_shape, first_act_shape = obs.shape[1:], acts.shape[1:]
+        elif obs.shape[1:] != first_obs_shape or acts.shape[1:] != first_act_shape:
+            name, got, want = (("obs", obs.shape[1:], first_obs_shape) if obs.shape[1:] != first_obs_shape
+                               else ("acts", acts.shape[1:], first_act_shape))
+            raise SLILInputError(f"{where}: trajectory {i} field '{name}' has shape {got} per step, trajectory 0 "
+                                 f"has {want}")
+        _check_spaces(where, i, obs, acts, observation_space, action_space, space_owner)
+    return trajectories
+
+
+def demonstrations_env_id(path: Union[str, Path]) -> str:
+    """The env id a demonstration file was recorded on (its ``env_id`` field), read without the rest."""
+    return str(_read_fields(Path(path), ("env_id",))["env_id"])
+
+
+def _read_fields(path: Path, names: Sequence[str]) -> dict:
     if not path.is_file():
         raise SLILInputError(f"{path}: no such demonstration file")
     if not zipfile.is_zipfile(path):  # np.load would fall back to unpickling anything that is not a zip
         raise SLILInputError(f"{path}: not a readable .npz demonstration file (not a zip archive)")
     try:
         with np.load(path, allow_pickle=False) as data:
-            missing = [f for f in _FIELDS if f not in data.files]
+            missing = [f for f in names if f not in data.files]
             if missing:
                 raise SLILInputError(f"{path}: missing field '{missing[0]}' (not a sb3_slil demonstration file?)")
-            fields = {name: data[name] for name in _FIELDS}
+            return {name: data[name] for name in names}
     except SLILInputError:
         raise
     except ValueError as exc:
@@ -123,25 +191,33 @@ def read_demonstrations(path: Union[str, Path], env_id: Optional[str] = None) ->
     except Exception as exc:  # zipfile.BadZipFile, EOFError, OSError on truncated or foreign files
         raise SLILInputError(f"{path}: not a readable .npz demonstration file ({type(exc).__name__}: {exc})") \
             from None
-    if int(fields["format"]) != FORMAT_VERSION:
-        raise SLILInputError(f"{path}: format version {int(fields['format'])}, "
-                             f"this sb3_slil reads {FORMAT_VERSION}")
+
+
+def read_demonstrations(path: Union[str, Path], env_id: Optional[str] = None,
+                        allow_other_env: bool = False) -> List[TrajectoryWithRew]:
+    """Read and validate a demonstration file; with ``env_id``, also check it was recorded on that env and fits
+    that env's spaces.
+
+    :param allow_other_env: accept a file recorded on another env than ``env_id`` (deliberate transfer; its
+        spaces must still fit ``env_id``'s).
+    :raises SLILInputError: one line naming the file and the field at fault.
+    """
+    path = Path(path)
+    fields = _read_fields(path, _FIELDS)
+    if fields["format"].shape != () or int(fields["format"]) != FORMAT_VERSION:
+        raise SLILInputError(f"{path}: format version {fields['format']}, this sb3_slil reads {FORMAT_VERSION}")
     recorded_on = str(fields["env_id"])
-    if env_id is not None and recorded_on != env_id:
-        raise SLILInputError(f"{path}: recorded on {recorded_on}, not {env_id}")
+    check_same_env(recorded_on, env_id, f"demonstrations {path}", allow_other_env)
     obs, acts, rews, lengths = fields["obs"], fields["acts"], fields["rews"], fields["lengths"]
-    n = len(lengths)
-    if lengths.ndim != 1 or n == 0 or (lengths < 1).any():
+    if lengths.ndim != 1 or len(lengths) == 0 or not np.issubdtype(lengths.dtype, np.integer) \
+            or (lengths < 1).any():
         raise SLILInputError(f"{path}: field 'lengths' must list at least one episode of at least one step")
+    n = len(lengths)
     for name, expected in (("obs", int(lengths.sum()) + n), ("acts", int(lengths.sum())),
                            ("rews", int(lengths.sum())), ("terminal", n), ("modes", n)):
-        if len(fields[name]) != expected:
-            raise SLILInputError(f"{path}: field '{name}' has {len(fields[name])} rows, but 'lengths' implies "
-                                 f"{expected}")
-    _check_finite(path, "obs", obs, lengths, 1)
-    _check_finite(path, "acts", acts, lengths, 0)
-    _check_finite(path, "rews", rews, lengths, 0)
-    _check_spaces(path, recorded_on if env_id is None else env_id, obs, acts)
+        if fields[name].ndim < 1 or len(fields[name]) != expected:
+            raise SLILInputError(f"{path}: field '{name}' has {len(fields[name]) if fields[name].ndim else 0} "
+                                 f"rows, but 'lengths' implies {expected}")
     obs_ends = np.cumsum(lengths + 1)
     act_ends = np.cumsum(lengths)
     multimodal = recorded_on in TASKS and TASKS[recorded_on].multimodal
@@ -151,9 +227,12 @@ def read_demonstrations(path: Union[str, Path], env_id: Optional[str] = None) ->
         a = acts[act_ends[i] - lengths[i]: act_ends[i]]
         r = rews[act_ends[i] - lengths[i]: act_ends[i]]
         infos = np.array([{"mode": int(fields["modes"][i])}] * len(a)) if multimodal else None
-        trajectories.append(TrajectoryWithRew(obs=o, acts=a, infos=infos, terminal=bool(fields["terminal"][i]),
-                                              rews=r))
-    return trajectories
+        try:
+            trajectories.append(TrajectoryWithRew(obs=o, acts=a, infos=infos,
+                                                  terminal=bool(fields["terminal"][i]), rews=r))
+        except ValueError as exc:  # imitation's own checks, e.g. rewards that are not floats
+            raise SLILInputError(f"{path}: trajectory {i} is not a valid imitation trajectory ({exc})") from None
+    return validate_trajectories(trajectories, str(path), env_id=env_id or recorded_on)
 
 
 def episode_modes(trajectories: Sequence[TrajectoryWithRew]) -> np.ndarray:
