@@ -1,13 +1,22 @@
-"""The paper's metrics (§5): scaled return, earth mover's distances, and test log-likelihood.
+"""The metrics of "SLIL: Stabilized Likelihood-based Imitation Learning" (ICLR 2022 submission on OpenReview,
+§5): scaled return, earth mover's distances, test log-likelihood and mode frequencies.
 
-EMDs are exact (POT's ``ot.emd2``) between uniform empirical distributions with Euclidean ground cost.  Exact
-EMD is cubic in the number of points, so each side is subsampled (seeded) to at most ``n_points`` states; the
-sample size used is part of every result.
+Joint EMDs are exact (POT's ``ot.emd2``) between uniform empirical distributions with Euclidean ground cost.
+Exact EMD is cubic in the number of points, so each side is subsampled (seeded) to at most ``n_points`` states;
+the sample size used is part of every result.
+
+The paper's Table 1 (EMD between a flow's latents and N(0, I)) is :func:`latent_marginal_w1_sum`: the sum over
+latent dimensions of the 1-D Wasserstein-1 distance between each latent marginal and N(0, 1), at 2000 points.
+The paper cites Ling & Okada's EMD-L1, a distance between histograms, which for one-dimensional histograms is
+the L1 distance between their cumulative sums — the 1-D W1 — so a per-dimension sum is the reading that fits its
+magnitudes.  A joint point-cloud EMD cannot: its finite-sample floor (:func:`gaussian_emd_floor`, 2.1 in 11-d
+and 3.2 in 17-d at 2000 points) is above the paper's DCNF values, while the per-dimension sum's floor
+(:func:`marginal_w1_sum_floor`, about 0.45 and 0.68) sits at their level (0.49 and 0.64).
 """
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -73,6 +82,43 @@ def marginal_latent_emd(flow, states: np.ndarray, n_points: int = 20_000, seed: 
     return float(np.mean([wasserstein_distance(latents[:, j], gaussian[:, j]) for j in range(latents.shape[1])]))
 
 
+def marginal_w1_sum(points: np.ndarray, n_points: int = EMD_POINTS, seed: int = 0) -> float:
+    """Sum over dimensions of the 1-D W1 distance between each column of ``points`` and as many N(0, 1) draws.
+
+    ``points`` are subsampled (seeded) to at most ``n_points`` rows; the reference is a seeded N(0, 1) sample of
+    the same size, not N(0, 1) itself, because that is how the paper's estimator is read (two finite samples) and
+    what reproduces its magnitudes; against the exact Gaussian quantiles the floor would be lower (about 0.33 in
+    11-d).  1-D W1 of two samples is exact (scipy's ``wasserstein_distance``, sorted CDFs), so this costs
+    O(n log n) per dimension.
+    """
+    rng = np.random.default_rng(seed)
+    points = _subsample(points, n_points, rng)
+    return _column_w1_sum(points, rng.standard_normal(points.shape))
+
+
+def _column_w1_sum(a: np.ndarray, b: np.ndarray) -> float:
+    from scipy.stats import wasserstein_distance
+
+    return float(sum(wasserstein_distance(a[:, j], b[:, j]) for j in range(a.shape[1])))
+
+
+def latent_marginal_w1_sum(flow, states: np.ndarray, n_points: int = EMD_POINTS, seed: int = 0) -> float:
+    """The paper's Table 1 estimator: :func:`marginal_w1_sum` of the flow's latents of (up to ``n_points``)
+    held-out states.  Read it next to :func:`marginal_w1_sum_floor` of the same dimension and ``n_points``."""
+    rng = np.random.default_rng(seed)
+    latents = flow.encode(_subsample(states, n_points, rng).astype(np.float32))
+    return marginal_w1_sum(latents, n_points, seed)
+
+
+def marginal_w1_sum_floor(dim: int, n_points: int = EMD_POINTS, seed: int = 0, n_repeats: int = 10) -> float:
+    """What a perfect flow scores under :func:`marginal_w1_sum`: its mean over ``n_repeats`` independent N(0, I)
+    samples of ``n_points`` (about 0.45 in 11-d and 0.68 in 17-d at 2000 points; it shrinks like 1/√n)."""
+    rng = np.random.default_rng(seed + 1)
+    shape = (n_points, dim)
+    return float(np.mean([_column_w1_sum(rng.standard_normal(shape), rng.standard_normal(shape))
+                          for _ in range(n_repeats)]))
+
+
 def test_log_likelihood(flow, states: np.ndarray) -> float:
     """Mean log-density the flow gives held-out expert states (paper Fig. 9), in nats per state."""
     return float(np.mean(flow.log_prob(np.asarray(states, dtype=np.float32))))
@@ -93,10 +139,19 @@ def trajectory_groups(trajectories: Sequence, include_last: bool = False) -> np.
     return np.repeat(np.arange(len(lengths)), lengths)
 
 
-def mode_frequencies(modes: Sequence[int], n_modes: int, ignore: Optional[int] = -1) -> np.ndarray:
-    """Share of episodes that ended in each mode (paper Fig. 1, 7)."""
-    modes = np.asarray(modes)
-    if ignore is not None:
-        modes = modes[modes != ignore]
-    counts = np.bincount(modes, minlength=n_modes)[:n_modes]
+def mode_frequencies(modes: Sequence[int], n_modes: int) -> np.ndarray:
+    """Share of episodes that ended in each of ``n_modes`` modes (paper Fig. 1, 7): the one place modes are
+    counted.  A negative mode (``-1``: the episode reached none) counts for no mode; all zeros if none did.
+
+    :raises SLILInputError: a mode that is not a whole number or is ``n_modes`` or more (a miscounted task).
+    """
+    from sb3_slil.common.errors import SLILInputError
+
+    modes = np.asarray(modes).reshape(-1)
+    if modes.size and not np.issubdtype(modes.dtype, np.integer):
+        raise SLILInputError(f"modes must be whole numbers, got dtype {modes.dtype}")
+    modes = modes[modes >= 0]
+    if modes.size and modes.max() >= n_modes:
+        raise SLILInputError(f"mode {int(modes.max())} is out of range for a task with {n_modes} modes")
+    counts = np.bincount(modes, minlength=n_modes)
     return counts / max(counts.sum(), 1)

@@ -1,12 +1,16 @@
 import numpy as np
 import pytest
 
+from sb3_slil.common.errors import SLILInputError
 from sb3_slil.flows import DCNF
 from sb3_slil.metrics import (
     emd,
     gaussian_emd_floor,
     latent_emd,
+    latent_marginal_w1_sum,
     marginal_latent_emd,
+    marginal_w1_sum,
+    marginal_w1_sum_floor,
     mode_frequencies,
     scaled_return,
     test_log_likelihood,
@@ -47,6 +51,9 @@ def test_latent_emd_is_small_for_the_identity_flow():
 
 def test_mode_frequencies():
     np.testing.assert_allclose(mode_frequencies([0, 1, 1, 3, -1], 4), [0.25, 0.5, 0.0, 0.25])
+    np.testing.assert_allclose(mode_frequencies([-1, -1], 2), [0.0, 0.0])
+    with pytest.raises(SLILInputError, match="mode 4 is out of range for a task with 4 modes"):
+        mode_frequencies([0, 4], 4)  # bincount would have silently grown a fifth mode
 
 
 def test_gaussian_floor_grows_with_dimension_and_marginal_emd_sees_a_shift():
@@ -59,3 +66,25 @@ def test_gaussian_floor_grows_with_dimension_and_marginal_emd_sees_a_shift():
     rng = np.random.default_rng(2)
     assert marginal_latent_emd(flow, rng.standard_normal((4000, 3)), n_points=4000) < 0.05
     assert marginal_latent_emd(flow, rng.standard_normal((4000, 3)) + 1.0, n_points=4000) > 0.9
+
+
+def test_table1_estimator_reproduces_the_perfect_flow_floors():
+    """Sum of per-dimension W1 to N(0, 1) at 2000 points: a perfect flow scores about 0.44 in 11-d and 0.67 in
+    17-d (issue 11, item 10), at the paper's DCNF plateau (0.49, 0.64) — unlike the joint EMD (2.1, 3.2)."""
+    assert 0.40 < marginal_w1_sum_floor(11) < 0.50
+    assert 0.61 < marginal_w1_sum_floor(17) < 0.75
+    assert marginal_w1_sum_floor(11, n_points=8000) < 0.6 * marginal_w1_sum_floor(11)  # ~1/sqrt(n)
+
+
+def test_table1_estimator_of_a_flow_sees_scale_and_shift():
+    import torch
+
+    flow = DCNF(11, hidden_dims=(4,), device="cpu")
+    for p in flow.func.parameters():
+        torch.nn.init.zeros_(p)  # the identity flow: latents are the states
+    rng = np.random.default_rng(3)
+    gaussian = rng.standard_normal((5000, 11))
+    perfect = latent_marginal_w1_sum(flow, gaussian)
+    assert perfect == pytest.approx(marginal_w1_sum(gaussian[:2000]), rel=0.3)
+    assert 0.3 < perfect < 0.6
+    assert latent_marginal_w1_sum(flow, gaussian + 0.5) > 11 * 0.5 * 0.9  # W1 of a shift is the shift
