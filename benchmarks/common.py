@@ -81,8 +81,9 @@ def append_row(path: Path, row: Dict[str, object]) -> None:
     write_text_atomic(path, buffer.getvalue())
 
 
-def write_section(name: str, title: str, body_lines: Iterable[str]) -> None:
-    """Replace (or add) the section ``name`` of RESULTS.md, stamped with command, machine and date."""
+def write_section(name: str, title: str, body_lines: Iterable[str], path: Path = RESULTS_MD) -> None:
+    """Replace (or add) the section ``name`` of RESULTS.md (or of ``path``), stamped with command, machine and
+    date."""
     from sb3_slil.common.atomic import write_text_atomic
 
     start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
@@ -92,7 +93,8 @@ def write_section(name: str, title: str, body_lines: Iterable[str]) -> None:
     ]
     section = "\n".join([start, f"## {title}", "", *stamp, *body_lines, end])
     header = "# Results\n\nEach section says the command that made it.\n"
-    text = RESULTS_MD.read_text() if RESULTS_MD.is_file() else header
+    path = Path(path)
+    text = path.read_text() if path.is_file() else header
     pattern = re.compile(re.escape(start) + ".*?" + re.escape(end), re.S)
     text = pattern.sub(lambda _: section, text) if pattern.search(text) else text.rstrip() + "\n\n" + section
-    write_text_atomic(RESULTS_MD, text.rstrip() + "\n")
+    write_text_atomic(path, text.rstrip() + "\n")

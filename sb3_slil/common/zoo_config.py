@@ -74,7 +74,7 @@ def zoo_hyperparams_file(algo: str) -> Path:
     return Path(rl_zoo3.__file__).resolve().parent / "hyperparams" / f"{algo}.yml"
 
 
-def _normalize_kwargs(value: Any, where: str) -> Optional[Dict[str, Any]]:
+def vecnormalize_kwargs(value: Any, where: str) -> Optional[Dict[str, Any]]:
     """RL-Zoo's ``normalize`` entry as VecNormalize kwargs (None: no VecNormalize).
 
     RL-Zoo accepts a bool, a dict, or a string it ``eval``s (``"{'norm_obs': True, 'norm_reward': False}"``,
@@ -110,7 +110,7 @@ def zoo_config(path: Path, key: str) -> ZooConfig:
     has one; the experiment-only keys (:data:`ZOO_ONLY_KEYS`) are kept out of the algorithm's kwargs.
     """
     entry = read_zoo_entry(path, key)
-    normalize_kwargs = _normalize_kwargs(entry.get("normalize", False), f"{path}:{key}")
+    normalize_kwargs = vecnormalize_kwargs(entry.get("normalize", False), f"{path}:{key}")
     if normalize_kwargs is not None and "gamma" in entry:
         normalize_kwargs["gamma"] = entry["gamma"]
     n_timesteps = entry.get("n_timesteps")

@@ -74,7 +74,9 @@ class ModeRun:
         marker = self.directory / "done.json"
         return int(json.loads(marker.read_text())["num_timesteps"]) if marker.is_file() else 0
 
-    def save_checkpoint(self, model) -> Path:
+    def save_checkpoint(self, model, extra: Optional[Dict[str, str]] = None) -> Path:
+        """Write model, VecNormalize statistics and ``extra`` (file name -> text, e.g. a learning curve that must
+        match the model) into a new checkpoint folder, then point ``latest`` at it."""
         checkpoint = self.directory / f"ckpt-{model.num_timesteps:09d}"
         if checkpoint.exists():
             shutil.rmtree(checkpoint)
@@ -83,6 +85,8 @@ class ModeRun:
         venv = model.get_vec_normalize_env()
         if venv is not None:
             save_vecnormalize(checkpoint / "vecnormalize.npz", venv)
+        for name, text in (extra or {}).items():
+            (checkpoint / name).write_text(text)
         previous = self.latest
         write_text_atomic(self.directory / "latest", checkpoint.name)
         if previous is not None and previous != checkpoint:

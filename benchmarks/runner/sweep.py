@@ -1,0 +1,110 @@
+"""Run the pending cells of an experiment on a backend, filing each finished cell's rows as it comes back."""
+
+from __future__ import annotations
+
+import datetime as dt
+import signal
+from pathlib import Path
+from typing import Any, Dict, List, Sequence
+
+from runner.cells import Cell
+from runner.store import ResultStore
+
+
+def cell_workdir(root: Path, cell: Cell, package: str) -> Path:
+    """``<root>/<experiment>/<cell id>-<package version>``: another package version starts the cell afresh."""
+    return Path(root) / cell.experiment / f"{cell.id}-{package}"
+
+
+def default_workroot() -> Path:
+    from sb3_slil.common.paths import cache_dir
+
+    return cache_dir() / "sweeps"
+
+
+def shard(cells: Sequence[Cell], index: int, count: int) -> List[Cell]:
+    """Round-robin share ``index`` of ``count`` of the grid (by grid position, so shards never overlap)."""
+    if not 0 <= index < count:
+        raise ValueError(f"shard {index}/{count}: need 0 <= I < N")
+    return [cell for k, cell in enumerate(cells) if k % count == index]
+
+
+def stamp(package: str, commit: str) -> Dict[str, str]:
+    """Columns every row carries: code, command, machine (date is added when the cell is filed)."""
+    from common import command_line, machine
+
+    return {"package": package, "code": commit, "command": command_line(), "machine": machine()}
+
+
+class _Terminated(Exception):
+    pass
+
+
+def _raise_terminated(signum, _frame):
+    raise _Terminated(signum)
+
+
+def run_sweep(experiment, cells: Sequence[Cell], store: ResultStore, backend, workroot: Path,
+              stamp_columns: Dict[str, str], progress: bool = True) -> Dict[str, int]:
+    """Run ``cells`` (the caller has left out finished ones) with at most ``backend.capacity`` in flight.
+
+    A finished cell's rows are filed in one atomic replace; a failed cell is filed as a failure row with its
+    error line and the others go on.  SIGTERM/SIGINT stop the workers at once (each cell keeps its last
+    checkpoint).  Returns ``{"done": n, "failed": n}``.
+    """
+    from tqdm import tqdm
+
+    package = stamp_columns["package"]
+    queue = list(cells)
+    in_flight: Dict[Any, Cell] = {}
+    counts = {"done": 0, "failed": 0}
+    bar = tqdm(total=len(queue), unit="cell", desc=experiment.name, disable=not progress, dynamic_ncols=True)
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    cancelled = False
+    try:
+        while queue or in_flight:
+            while queue and len(in_flight) < backend.capacity:
+                cell = queue.pop(0)
+                workdir = cell_workdir(workroot, cell, package)
+                in_flight[backend.submit(experiment, cell, str(workdir), package)] = cell
+            bar.set_postfix_str(f"running {len(in_flight)}, failed {counts['failed']}")
+            for handle in backend.wait(list(in_flight)):
+                cell = in_flight.pop(handle)
+                try:
+                    outcome = backend.result(handle)
+                except Exception as exc:  # noqa: BLE001 - a worker that died (killed, out of memory)
+                    outcome = {"rows": [], "wall_s": float("nan"), "error": f"worker lost: {type(exc).__name__}: "
+                               f"{str(exc).splitlines()[0] if str(exc) else ''}"}
+                now = dt.datetime.now().isoformat(timespec="seconds")
+                base = {**cell.columns(), **stamp_columns, "date": now, "wall_s": round(outcome["wall_s"], 3)}
+                if outcome["error"] is None:
+                    store.record([{**base, **row} for row in outcome["rows"]])
+                    counts["done"] += 1
+                else:
+                    store.record_failure({**base, "error": outcome["error"],
+                                          "log": str(cell_workdir(workroot, cell, package) / "log.txt")})
+                    counts["failed"] += 1
+                    bar.write(f"failed: {cell.id}: {outcome['error']}")
+                bar.update(1)
+                bar.set_postfix_str(f"running {len(in_flight)}, failed {counts['failed']}")
+    except (KeyboardInterrupt, _Terminated):
+        cancelled = True
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        bar.close()
+        backend.close(cancel=cancelled)
+    return counts
+
+
+def estimate_seconds(experiment, cell: Cell, finished: Sequence[Dict[str, str]]) -> float:
+    """CPU seconds ``cell`` should take: seconds per env step of finished cells of the same task and method
+    (their recorded ``wall_s`` over their budget; the fastest comparable measure otherwise), else the
+    experiment's ``seconds_per_step`` constant."""
+    rates = [float(r["wall_s"]) / int(r["timesteps"]) for r in finished
+             if r.get("task") == cell.task and r.get("method") == cell.method and r.get("wall_s") not in (None, "")
+             and int(r.get("timesteps") or 0) > 0 and float(r["wall_s"]) == float(r["wall_s"])]
+    rate = sum(rates) / len(rates) if rates else experiment.seconds_per_step
+    return rate * cell.timesteps
+
+

@@ -1,0 +1,132 @@
+"""The SLIL-family cell function: train through the library exactly as RL-Zoo would, evaluate, checkpoint, resume.
+
+Every chunk of ``eval_every`` env steps starts from the last checkpoint (the first from a fresh model), with the
+RNGs and training envs reseeded from the cell's seed and the chunk's index.  An uninterrupted cell therefore does
+exactly what a killed and resumed one does, and both give the same numbers on CPU.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Dict, List, Tuple
+
+from runner.cells import Cell
+from runner.seeds import assert_disjoint, evaluation_env_seeds, training_env_seeds
+
+CURVE = "curve.json"
+
+
+def method_kwargs(method: str) -> Dict[str, Any]:
+    """SLIL kwargs of a method of the SLIL family (``sb3_slil.slil.ABLATIONS``; ``slil`` is SLIL as it is)."""
+    import sb3_slil.slil as slil_module
+
+    ablations = getattr(slil_module, "ABLATIONS", None)  # looked up late: the table may land after this runner
+    if ablations is None:
+        ablations = {"slil": {}}
+    if method not in ablations:
+        raise ValueError(f"unknown SLIL-family method {method!r}; known: {', '.join(sorted(ablations))}")
+    return dict(ablations[method])
+
+
+def slil_setup(cell: Cell) -> Tuple[Dict[str, Any], int, Any]:
+    """(SLIL kwargs, n_envs, VecNormalize kwargs or None) of a cell: the task's ``slil.yml`` entry read as RL-Zoo
+    reads it, then the method's kwargs, then the cell's overrides (``n_envs`` and ``normalize`` among them)."""
+    from sb3_slil.common.zoo_config import slil_config, vecnormalize_kwargs
+
+    config = slil_config(cell.task)
+    kwargs = {**config.algo_kwargs, **method_kwargs(cell.method), **cell.kwargs}
+    n_envs = int(kwargs.pop("n_envs", config.n_envs))
+    normalize = config.normalize_kwargs
+    if "normalize" in kwargs:
+        normalize = vecnormalize_kwargs(kwargs.pop("normalize"), f"cell {cell.id}")
+        if normalize is not None and "gamma" in kwargs:
+            normalize["gamma"] = kwargs["gamma"]
+    if cell.n_demonstrations is not None:
+        kwargs["n_demonstrations"] = cell.n_demonstrations
+    return kwargs, n_envs, normalize
+
+
+def _read_curve(checkpoint) -> List[Dict[str, Any]]:
+    if checkpoint is None or not (checkpoint / CURVE).is_file():
+        return []
+    return json.loads((checkpoint / CURVE).read_text())
+
+
+def train_slil_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) -> List[Dict[str, Any]]:
+    """Train one SLIL-family cell to ``cell.timesteps`` env steps and return its learning curve (one row per
+    evaluation), resuming from the cell folder's last checkpoint.
+
+    :param cell: the run (task, method, seed, budget, SLIL overrides).
+    :param workdir: the cell's folder: checkpoints (model, VecNormalize statistics and the curve so far, switched
+        together), TensorBoard logs under ``tb/``.
+    :param eval_every: env steps between evaluations (and checkpoints).
+    :param n_eval: evaluation episodes, on env seeds no training run uses (:mod:`runner.seeds`).
+    """
+    import time
+
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_slil import SLIL
+    from sb3_slil.experts.evaluation import evaluate_learner
+    from sb3_slil.experts.storage import restore_vecnormalize
+    from sb3_slil.experts.training import ModeRun
+
+    kwargs, n_envs, normalize = slil_setup(cell)
+    eval_seeds = evaluation_env_seeds(cell.seed, n_eval)
+    run = ModeRun(Path(workdir) / "run")
+    curve = _read_curve(run.latest)
+    tensorboard = str(Path(workdir) / "tb")
+    while not curve or curve[-1]["env_steps"] < cell.timesteps:
+        chunk = len(curve)
+        train_seeds = training_env_seeds(cell.seed, chunk, n_envs)
+        assert_disjoint(train_seeds, eval_seeds)
+        venv = make_vec_env(cell.task, n_envs=n_envs, seed=train_seeds[0])
+        if normalize is not None:
+            venv = VecNormalize(venv, **normalize)
+        latest = run.latest
+        if latest is None:
+            model = SLIL("MlpPolicy", venv, seed=train_seeds[0], device="cpu", tensorboard_log=tensorboard,
+                         **kwargs)
+        else:
+            if normalize is not None:
+                restore_vecnormalize(latest / "vecnormalize.npz", venv)
+            model = SLIL.load(latest / "model.zip", env=venv, device="cpu", tensorboard_log=tensorboard)
+        # every chunk starts alike, fresh or resumed: RNGs and env seeds from (seed, chunk), envs reset by learn()
+        model.set_random_seed(train_seeds[0])
+        model._last_obs = None
+        start = time.perf_counter()
+        target = min(cell.timesteps, (chunk + 1) * eval_every)
+        model.learn(max(target - model.num_timesteps, 1), reset_num_timesteps=False, tb_log_name="SLIL")
+        train_s = time.perf_counter() - start + (curve[-1]["train_s"] if curve else 0.0)
+        result = evaluate_learner(model, cell.task, n_eval, eval_seeds[0], model.get_vec_normalize_env())
+        row = {"env_steps": int(model.num_timesteps), "mean_return": round(result["mean_return"], 6),
+               "scaled_return": round(result["scaled_return"], 6), "mean_length": result["mean_length"],
+               "std_return": round(result["std_return"], 6), "eval_episodes": n_eval,
+               "eval_seeds": f"{eval_seeds[0]}-{eval_seeds[-1]}", "train_s": round(train_s, 3)}
+        if "mode_frequencies" in result:
+            row["mode_frequencies"] = json.dumps(result["mode_frequencies"])
+        for key in ("final_distance", "near_target"):
+            if key in result:
+                row[key] = round(result[key], 6)
+        curve.append(row)
+        run.save_checkpoint(model, extra={CURVE: json.dumps(curve, indent=1)})
+        venv.close()
+    return curve
+
+
+def check_slil_override(key: str, value: Any) -> None:
+    """Refuse an override that SLIL (or PPO beneath it) does not take, before any cell runs."""
+    import inspect
+
+    from stable_baselines3 import PPO
+
+    from sb3_slil import SLIL
+
+    known = {"n_envs", "normalize"}
+    for cls in (SLIL, PPO):
+        known |= set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env", "kwargs",
+                                                                   "ppo_kwargs", "_init_setup_model"}
+    if key not in known:
+        raise ValueError(f"SLIL takes no argument {key!r}; it takes: {', '.join(sorted(known))}")

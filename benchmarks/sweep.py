@@ -1,0 +1,144 @@
+"""One runner for every benchmark: the cells of an experiment, resumable, on a process pool or a Ray cluster.
+
+    python benchmarks/sweep.py EXPERIMENT [--backend process|ray] [--address ADDR] [--workers N]
+                               [--shard I/N] [--set KEY=VALUE ...] [--dry-run] [--report-only]
+
+Finished cells' rows go to ``benchmarks/results/<experiment>.csv`` (failed attempts, with their error line, to
+``<experiment>.failures.csv``), each cell's rows in one atomic replace; a rerun skips the cells that the current
+package version has finished and resumes the others from their last checkpoint.  Each cell's folder
+(``$SB3_SLIL_CACHE/sweeps/<experiment>/<cell id>-<package version>``, default cache ``~/.cache/sb3_slil``)
+holds its log, checkpoints and TensorBoard logs.  Then the experiment's report redraws its RESULTS.md section
+and plots.  The exit status is the number of failed cells (at most 255).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from common import RESULTS_DIR, code_version
+from runner.execute import PACKAGE_ENV
+
+
+class _CliError(Exception):
+    pass
+
+
+def _parse_shard(text: str):
+    try:
+        index, count = (int(part) for part in text.split("/"))
+    except ValueError:
+        raise _CliError(f"--shard {text!r}: expected I/N, e.g. 0/2") from None
+    if not 0 <= index < count:
+        raise _CliError(f"--shard {text!r}: need 0 <= I < N")
+    return index, count
+
+
+def _parse_override(text: str, experiment):
+    """``KEY=VALUE`` with VALUE as JSON (``1e-3``, ``true``, ``[64, 64]``, ``{"net_arch": [16]}``), else a string."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.isidentifier():
+        raise _CliError(f"--set {text!r}: expected KEY=VALUE with KEY a name, e.g. --set lambda_gate=3")
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    if key not in ("timesteps", "n_demonstrations") and experiment.check_override is not None:
+        try:
+            experiment.check_override(key, value)
+        except ValueError as exc:
+            raise _CliError(f"--set {text!r}: {exc}") from None
+    return key, value
+
+
+def _apply(cells, overrides):
+    """Overrides on every cell: ``timesteps`` and ``n_demonstrations`` replace those fields, others join the
+    learner kwargs (and so the cell id)."""
+    from runner.cells import Cell
+
+    out = []
+    for cell in cells:
+        fields = {"timesteps": cell.timesteps, "n_demonstrations": cell.n_demonstrations}
+        extra = dict(cell.overrides)
+        for key, value in overrides:
+            if key in fields:
+                fields[key] = value
+            else:
+                extra[key] = value
+        out.append(Cell.make(cell.experiment, cell.task, cell.method, fields["n_demonstrations"], cell.seed,
+                             fields["timesteps"], extra))
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("experiment", help="an experiment's name (an unknown one lists the known ones)")
+    parser.add_argument("--backend", choices=["process", "ray"], default="process")
+    parser.add_argument("--address", default=None, help="Ray cluster address ('auto': the running cluster)")
+    parser.add_argument("--workers", type=int, default=None, help="cells at once (default: all CPUs)")
+    parser.add_argument("--shard", default=None, metavar="I/N", help="run only share I of N of the grid")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                        help="override on every cell (repeatable); timesteps / n_demonstrations, or a learner "
+                             "argument (value read as JSON)")
+    parser.add_argument("--dry-run", action="store_true", help="list the cells, done or pending, and a CPU "
+                                                                "time estimate; run nothing")
+    parser.add_argument("--report-only", action="store_true", help="redraw the report from the rows on file")
+    parser.add_argument("--results-dir", type=Path, default=RESULTS_DIR, help="CSV, RESULTS.md and plots")
+    parser.add_argument("--no-progress", action="store_true")
+    return parser
+
+
+def main(argv=None) -> int:
+    from runner import experiments
+    from runner.store import ResultStore
+    from runner.sweep import default_workroot, estimate_seconds, run_sweep, shard, stamp
+
+    args = build_parser().parse_args(argv)
+    version = code_version()  # fixed now: the code this process imported
+    try:
+        experiment = experiments.get(args.experiment)
+        overrides = [_parse_override(text, experiment) for text in args.overrides]
+        cells = _apply(experiment.grid(), overrides)
+        if args.shard:
+            cells = shard(cells, *_parse_shard(args.shard))
+    except (experiments.UnknownExperimentError, _CliError) as exc:
+        print(f"sweep.py: error: {exc}", file=sys.stderr)
+        return 2
+    store = ResultStore(args.results_dir, experiment.name)
+    package = os.environ.get(PACKAGE_ENV) or version["package"]
+    if not args.report_only:
+        done = store.done_ids(package)
+        pending = [cell for cell in cells if cell.id not in done]
+        if args.dry_run:
+            finished = store.rows()
+            failed = {r["cell_id"] for r in store.failures() if r.get("package") == package}
+            total = 0.0
+            for cell in cells:
+                status = "done" if cell.id in done else ("failed before" if cell.id in failed else "pending")
+                seconds = 0.0 if cell.id in done else estimate_seconds(experiment, cell, finished)
+                total += seconds
+                print(f"{status:13s} {seconds:9.0f} s  {cell.id}")
+            print(f"{len(cells)} cells: {len(cells) - len(pending)} done, {len(pending)} pending, about "
+                  f"{total:.0f} CPU-seconds ({total / 3600:.2f} CPU-hours) to go (package {package})")
+            return 0
+        from runner.backends import make_backend
+
+        print(f"{experiment.name}: {len(cells)} cells, {len(cells) - len(pending)} done, {len(pending)} to run "
+              f"(package {package})", file=sys.stderr)
+        counts = {"failed": 0}
+        if pending:
+            backend = make_backend(args.backend, args.address, args.workers)
+            counts = run_sweep(experiment, pending, store, backend, default_workroot(),
+                               stamp(package, version["commit"]), progress=not args.no_progress)
+        if counts["failed"]:
+            print(f"{counts['failed']} cell(s) failed; see {store.failures_path}", file=sys.stderr)
+    if experiment.report is not None:
+        experiment.report(store.rows(), Path(args.results_dir))
+    return min(counts["failed"], 255) if not args.report_only else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
