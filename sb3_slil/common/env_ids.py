@@ -37,14 +37,17 @@ def check_same_env(found: Optional[str], expected: Optional[str], what: str, all
 def env_id_of(env: Any) -> Optional[str]:
     """The env id of an env id string, a gymnasium ``Env`` (wrappers included) or an SB3 ``VecEnv`` (its first
     env); ``None`` when the env was not made by ``gym.make`` from a registered id."""
+    import gymnasium as gym
+
     if isinstance(env, str):
         return env
-    spec = None
-    if hasattr(env, "get_attr") and hasattr(env, "num_envs"):  # a VecEnv: ask its first env
+    if isinstance(env, gym.Env):
+        spec = env.unwrapped.spec or env.spec
+    elif hasattr(env, "get_attr") and hasattr(env, "num_envs"):  # an SB3 VecEnv: ask its first env
         try:
             spec = env.get_attr("spec", indices=[0])[0]
         except (AttributeError, IndexError):
             spec = None
     else:
-        spec = getattr(getattr(env, "unwrapped", env), "spec", None) or getattr(env, "spec", None)
+        spec = None
     return getattr(spec, "id", None)

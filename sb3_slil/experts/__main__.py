@@ -2,38 +2,40 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
-from sb3_slil.common.cli import run_command
+from sb3_slil.common.cli import ArgumentParser, non_negative_int, positive_int, run_command
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m sb3_slil.experts", description=__doc__)
+def _parser() -> ArgumentParser:
+    parser = ArgumentParser(prog="python -m sb3_slil.experts", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     train = sub.add_parser("train", help="train a task's expert with RL-Zoo's TRPO hyperparameters (resumable)")
     train.add_argument("--env", required=True, help="task id, e.g. Walker2d-v4 or sb3_slil/Reacher4-v0")
-    train.add_argument("--timesteps", type=int, default=None, help="per-mode budget (default: the task's)")
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--timesteps", type=positive_int, default=None,
+                       help="per-mode budget (default: the task's)")
+    train.add_argument("--seed", type=non_negative_int, default=0)
     train.add_argument("--out", type=Path, default=None, help="expert folder (default: bundled package data)")
     train.add_argument("--run-dir", type=Path, default=None, help="checkpoint folder (default: in the cache)")
-    train.add_argument("--checkpoint-every", type=int, default=50_000, help="env steps between checkpoints")
-    train.add_argument("--mode", type=int, action="append", default=None, help="train only this mode index")
+    train.add_argument("--checkpoint-every", type=positive_int, default=50_000,
+                       help="env steps between checkpoints")
+    train.add_argument("--mode", type=non_negative_int, action="append", default=None,
+                       help="train only this mode index")
     train.add_argument("--no-progress", action="store_true")
 
     record = sub.add_parser("record", help="record expert demonstrations (npz, read back without pickle)")
     record.add_argument("--env", required=True)
-    record.add_argument("--n-episodes", type=int, required=True)
-    record.add_argument("--seed", type=int, default=0)
+    record.add_argument("--n-episodes", type=positive_int, required=True)
+    record.add_argument("--seed", type=non_negative_int, default=0)
     record.add_argument("--expert", type=Path, default=None, help="expert folder (default: bundled)")
     record.add_argument("--out", type=Path, default=None, help="output .npz (default: bundled train split)")
 
     stats = sub.add_parser("stats", help="expert and random-policy return over fresh episodes")
     stats.add_argument("--env", required=True)
-    stats.add_argument("--n-episodes", type=int, default=50)
-    stats.add_argument("--seed", type=int, default=1000)
+    stats.add_argument("--n-episodes", type=positive_int, default=50)
+    stats.add_argument("--seed", type=non_negative_int, default=1000)
     stats.add_argument("--save", action="store_true", help="write it as the bundled measurement")
     return parser
 
