@@ -16,24 +16,27 @@ by ``DCNF.calibrate``): a typical expert state has u ≈ 1, the expert's rarest 
   the floor −1: no gradient there, and ending the episode is the best it can do (measured on Walker2d-v4 with
   the BC term off: the policy learned to fall within 6 steps).
 - ``"soft"`` (the default) — u above the expert's 5% quantile, log-compressed below it, and the floor made the
-  value of termination::
+  value of termination, in units of the floor f = reward_min (−10 by default)::
 
       g(u) = min(u, reward_max)               for u ≥ 0
       g(u) = −log(1 − u)                      for u < 0       (same value and slope at 0: smooth)
-      r(s) = max(g(u), reward_min) − reward_min                 (reward_min = −10 by default)
+      r(s) = (max(g(u), f) − f) / |f|                         (0 at the floor, 1 at the expert's 5% quantile)
 
   *Gradient off the manifold.*  log P_E(s) keeps falling smoothly away from the expert's states (Walker2d-v4:
   about −25 nats where a random policy starts, −40 to −340 as it falls, against q_low = −9 and q_median = 12),
-  so the log-compression keeps a falling walker's states apart (u = −0.8 → −0.6, u = −16 → −2.8) where the hard
-  clip put them all at −1; the bound −10 is only reached at u ≈ −22,000 (states the flow has never seen).
+  so the log-compression keeps a falling walker's states apart (u = −0.8 → g = −0.6, u = −16 → g = −2.8) where
+  the hard clip put them all at −1; the floor is only reached at u ≈ −22,000 (states the flow has never seen).
   *Termination never pays.*  Treat a terminal transition as entering an absorbing state that pays the floor
-  reward f = reward_min forever (DAC, Kostrikov et al. 2019).  An episode ending at step T then returns
+  reward f forever (DAC, Kostrikov et al. 2019).  An episode ending at step T then returns
   Σ_{t<T} γ^t r_t + γ^T f / (1 − γ) = Σ_{t<T} γ^t (r_t − f) + f / (1 − γ): the same, up to the constant
   f / (1 − γ) for every policy, as paying r_t − f and stopping.  That shifted form is what this mode pays, so
   nothing changes at terminal steps (the step-by-step wrappers and the deferred rollout scoring agree by
-  construction), values stay small, and time-limit truncations are bootstrapped as usual.  An episode that ends
-  early never earns more than one that survives at the floor, and strictly less if any state it would have
-  visited lies above the floor.  ``absorbing=False`` drops the shift (for ablation).
+  construction) and time-limit truncations are bootstrapped as usual.  An episode that ends early never earns
+  more than one that survives at the floor, and strictly less if any state it would have visited lies above
+  the floor.  ``absorbing=False`` drops the shift (for ablation): r = max(g(u), f) / |f|.
+  *Scale.*  Dividing by |f| changes no preference but keeps rewards near 1 per step: SB3's PPO clips the norm of
+  the joint policy-and-value gradient, so values in the thousands would shrink the policy's (and the BC
+  term's) share of every step.
 
 What was tried and measured, and why ``"soft"`` won, is in ``benchmarks/results/RESULTS.md`` (density-reward
 section); in short: with the BC term off on Walker2d-v4, the hard floor (``"calibrated"``, and the same with
@@ -105,6 +108,9 @@ class DensityReward:
         self.absorbing = default_absorbing if absorbing is None else bool(absorbing)
         if not math.isfinite(self.reward_min):
             raise SLILInputError(f"reward_min must be a finite number, got {reward_min!r}")
+        if self.mode == "soft" and not self.reward_min < 0:
+            raise SLILInputError(f"reward='soft' needs reward_min < 0 (its floor, in calibrated units), got "
+                                 f"{self.reward_min}")
         if self.reward_max is not None and not (self.reward_max > self.reward_min):  # also refuses NaN
             raise SLILInputError(f"reward_max ({self.reward_max}) must be larger than reward_min "
                                  f"({self.reward_min})")
@@ -120,7 +126,9 @@ class DensityReward:
     @property
     def floor(self) -> float:
         """The least reward a state can earn (and, with the absorbing shift, what termination earns: 0)."""
-        return 0.0 if self.absorbing else self.reward_min
+        if self.absorbing:
+            return 0.0
+        return -1.0 if self.mode == "soft" else self.reward_min
 
     def check_observation_size(self, space: gym.Space, where: str) -> None:
         shape = getattr(space, "shape", None)
@@ -145,6 +153,8 @@ class DensityReward:
         reward = np.clip(reward, self.reward_min, top)
         if self.absorbing:
             reward = reward - self.reward_min
+        if self.mode == "soft":
+            reward = reward / abs(self.reward_min)
         return reward.astype(np.float32)
 
     def __call__(self, states: np.ndarray) -> np.ndarray:

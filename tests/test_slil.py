@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 import torch
 from imitation.data.types import Trajectory
+from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import KVWriter, Logger
@@ -227,3 +228,119 @@ def test_unknown_env_id_for_flow_or_demonstrations_is_refused(argument, cartpole
     kwargs = {"demonstrations": demos, "flow": flow, argument: "Walker3d-v4"}  # a typo in a YAML entry
     with pytest.raises(SLILInputError, match="unknown task 'Walker3d-v4'"):
         SLIL("MlpPolicy", "CartPole-v1", **kwargs, **TINY)
+
+
+# ------------------------------------------------------------------------------------------- ablation switches
+def _updates(model, n_iterations):
+    """Run ``n_iterations`` of learn's loop by hand; return which parameters each iteration changed."""
+    callback = _NoCallback(model)
+    changed = []
+    for _ in range(n_iterations):
+        before = [p.detach().clone() for p in model.policy.parameters()]
+        model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+        model.train()
+        changed.append(any(not torch.equal(a, p) for a, p in zip(before, model.policy.parameters(), strict=True)))
+    return changed
+
+
+def test_bc_only_trains_bc_on_ppo_s_expert_samples_and_never_on_a_reward(cartpole, monkeypatch):
+    from sb3_slil.slil.slil import ABLATIONS
+
+    demos, _ = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, lambda_gate=2, **ABLATIONS["bc_only"], **TINY)
+    model.set_logger(Logger(None, []))
+    assert model.reward_wrapper is None and model.rollout_buffer.reward_source is None  # no flow is loaded
+    calls = []
+    original = model._train_bc
+    monkeypatch.setattr(model, "_train_bc", lambda **kw: calls.append(kw) or original(**kw))
+    monkeypatch.setattr(PPO, "train", lambda self: pytest.fail("bc_only ran a PPO update"))
+    before = model.expert_nll()
+    assert _updates(model, 4) == [True] * 4
+    assert model.num_timesteps == 2 * 64  # open iterations still step the env, so budgets compare alike
+    # open iterations: as many steps of batch_size expert pairs as PPO's minibatches (n_epochs × n_steps / batch)
+    assert calls == [{}, {"steps": 2, "batch_size": 64}, {}, {"steps": 2, "batch_size": 64}]
+    assert model.expert_nll() < before
+
+
+def test_density_only_never_takes_a_bc_step(cartpole, monkeypatch):
+    from sb3_slil.slil.slil import ABLATIONS
+
+    demos, flow = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=2,
+                 **ABLATIONS["density_only"], **TINY)
+    model.set_logger(Logger(None, []))
+    monkeypatch.setattr(model, "_train_bc", lambda **kw: pytest.fail("density_only took a BC step"))
+    monkeypatch.setattr(model, "_bc_in_ppo_minibatches", lambda: pytest.fail("density_only fused the BC term"))
+    # closed iterations leave the weights alone (an Adam step on a zero loss would still move them)
+    assert _updates(model, 4) == [False, True, False, True]
+
+
+def test_ablation_names_are_valid_slil_arguments(cartpole):
+    from sb3_slil.slil.slil import ABLATIONS
+
+    demos, flow = cartpole
+    assert set(ABLATIONS) == {"slil", "bc_only", "density_only", "slil_raw"}
+    for kwargs in ABLATIONS.values():
+        SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, **kwargs, **TINY).learn(64)
+
+
+# ------------------------------------------------------------------------------------------- set_env and load
+def test_set_env_rewires_the_reward_source(cartpole, tmp_path):
+    """A fresh env after construction or after load(path) without env trains on the density reward."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    demos, flow = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=1, **TINY)
+    model.set_env(DummyVecEnv([lambda: gym.make("CartPole-v1")]))
+    model.learn(64)  # used to raise: the buffer still asked the first env's wrapper for rewards
+    assert np.abs(model.rollout_buffer.rewards).sum() > 0
+    model.save(tmp_path / "m.zip")
+    loaded = SLIL.load(tmp_path / "m.zip", device="cpu", demonstrations=demos, flow=flow)
+    loaded.set_env(DummyVecEnv([lambda: gym.make("CartPole-v1")]))
+    loaded.learn(64)  # used to train on all-zero rewards, silently
+    assert np.abs(loaded.rollout_buffer.rewards).sum() > 0
+    assert loaded.rollout_buffer.reward_source == loaded.reward_wrapper.score_pending
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"bc_coef": -1.0}, "bc_coef must be a finite number >= 0, got -1.0"),
+    ({"bc_coef": float("nan")}, "bc_coef must be a finite number >= 0, got nan"),
+    ({"bc_batch_size": 0}, "bc_batch_size must be a positive integer, got 0"),
+    ({"lambda_gate": 1.5}, "lambda_gate must be a positive integer, got 1.5"),
+    ({"lambda_gate": "2"}, "lambda_gate must be a positive integer, got '2'"),
+    ({"lambda_gate": True}, "lambda_gate must be a positive integer, got True"),
+    ({"n_demonstrations": -1}, "n_demonstrations must be a positive integer, got -1"),
+    ({"reward": "log"}, "reward must be one of 'soft', 'calibrated', 'raw', got 'log'"),
+    ({"reward_min": 1.0, "reward_max": 0.0}, r"reward_max \(0.0\) must be larger than reward_min \(1.0\)"),
+])
+def test_bad_arguments_are_refused_at_construction(cartpole, kwargs, message):
+    demos, flow = cartpole
+    with pytest.raises(SLILInputError, match=message):
+        SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, **{**TINY, **kwargs})
+
+
+# ------------------------------------------------------------------------------------------- flows for N demos
+def test_fewer_demonstrations_get_a_flow_of_those_demonstrations_only(monkeypatch):
+    from sb3_slil.flows import pretrained
+
+    trained = []
+    real = pretrained.train_pretrained
+
+    def quick(env_id, n_trajectories=None, **kwargs):  # the real training, only shorter
+        trained.append((env_id, n_trajectories))
+        return real(env_id, n_trajectories, n_iterations=3, progress_bar=False)
+
+    monkeypatch.setattr(pretrained, "train_pretrained", quick)
+    model = SLIL("MlpPolicy", "CartPole-v1", n_demonstrations=2, **TINY)
+    flow = model.reward_wrapper.reward_fn.flow
+    from sb3_slil.experts import load_demonstrations
+
+    assert flow.env_id == "CartPole-v1" and flow.extra_metadata == {"n_trajectories": 2}
+    assert flow.training_summary["n_states"] + flow.training_summary["n_validation"] == sum(
+        len(t.obs) for t in load_demonstrations("CartPole-v1")[:2])
+    SLIL("MlpPolicy", "CartPole-v1", n_demonstrations=2, **TINY)  # cached: trained once
+    assert trained == [("CartPole-v1", 2)]
+    everything = SLIL("MlpPolicy", "CartPole-v1", **TINY).reward_wrapper.reward_fn.flow
+    assert everything.training_summary["iterations"] == 2000  # the bundled flow, untouched
+    with pytest.raises(SLILInputError, match="a flow of 999 trajectories was asked for"):
+        pretrained.load_pretrained("CartPole-v1", n_trajectories=999)
