@@ -53,6 +53,7 @@ def test_expert_is_clearly_above_random(env_id):
 def test_pretrained_flow_is_bundled(env_id):
     flow = load_pretrained(env_id, device="cpu")
     env = gym.make(env_id)
+    assert flow.env_id == env_id and flow.metadata["env_id"] == env_id  # so another task's flow can be refused
     assert flow.dim == env.observation_space.shape[0]
     assert flow.calibration is not None
     obs, _ = env.reset(seed=0)

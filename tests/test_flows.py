@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from sb3_slil.common.errors import SLILInputError
 from sb3_slil.flows import DCNF, FlowFileError, SolverConfig, dcnf_sigma
 from sb3_slil.flows.cnf import CNF
 from sb3_slil.flows.noise import NoiseSchedule
@@ -322,3 +323,111 @@ def test_cli_train_evaluate_info(tmp_path):
     other = subprocess.run([*cli, "evaluate", str(out), "--env", "sb3_slil/Reacher1-v0", "--allow-other-env"],
                            capture_output=True, text=True)
     assert other.returncode == 2 and "flow is for 4-dimensional states" in other.stderr
+
+
+def _with_metadata(trained, tmp_path, change):
+    path = tmp_path / "flow.zip"
+    trained.save(path)
+    members = _members(path)
+    meta = json.loads(members[METADATA])
+    change(meta)
+    members[METADATA] = json.dumps(meta)
+    _write(path, members)
+    return path
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda m: m["architecture"].update(hidden_dims=[100000, 100000]), r"'architecture.hidden_dims' .* from 1 to"),
+    (lambda m: m["architecture"].update(hidden_dims=[8] * 9), r"'architecture.hidden_dims' .* must list 1 to 8"),
+    (lambda m: m["architecture"].update(hidden_dims=[4000, 4000]), r"'architecture' .* holds only"),
+    (lambda m: m["architecture"].update(dim=10**6), r"'architecture.dim' .* from 1 to"),
+    (lambda m: m["architecture"].update(dim="3"), r"'architecture.dim' .* whole number"),
+    (lambda m: m["solver"].update(n_steps=10**7), r"'solver' .* n_steps must be a whole number from 1 to 1000"),
+    (lambda m: m["solver"].update(max_nfe=10**12), r"'solver' .* max_nfe"),
+    (lambda m: m["solver"].update(method="euler", rtol="x"), r"'solver' .* rtol"),
+    (lambda m: m["solver"].update(evil=1), r"'solver' .* unknown key 'evil'"),
+    (lambda m: m.update(checksums=None), r"'checksums' .* SHA-256"),
+    (lambda m: m.update(checksums={WEIGHTS: 5}), r"'checksums' .* SHA-256"),
+    (lambda m: m.update(seed=-1), r"'seed'"),
+    (lambda m: m.update(sigma_start=float("nan")), r"'sigma_start'"),
+    (lambda m: m.update(variant="gan"), r"'variant'"),
+    (lambda m: m.update(env_id=7), r"'env_id'"),
+    (lambda m: m.update(calibration={"low_quantile": 0.05}), r"'calibration'"),
+])
+def test_metadata_is_bounded_before_anything_is_built(trained, tmp_path, monkeypatch, change, message):
+    """A 100000-wide network used to allocate 40 GB and 10^7 solver steps ran 21 s before any check."""
+    import sb3_slil.flows.serialization as serialization
+
+    path = _with_metadata(trained, tmp_path, change)
+
+    def no_tensors(*args, **kwargs):
+        raise AssertionError("tensors were made before the metadata was checked")
+
+    monkeypatch.setattr(serialization, "load_safetensors", no_tensors)  # the flow is built after this
+    with pytest.raises(FlowFileError, match=message) as info:
+        DCNF.load(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_solver_config_is_bounded():
+    with pytest.raises(ValueError, match="n_steps must be a whole number from 1 to 1000"):
+        SolverConfig("rk4", n_steps=10**7)
+    with pytest.raises(ValueError, match="n_steps"):
+        SolverConfig("rk4", n_steps=True)
+
+
+def test_env_id_is_saved_and_loaded(trained, tmp_path):
+    flow = DCNF(3, hidden_dims=(4,), device="cpu", env_id="Hopper-v4")
+    flow.save(tmp_path / "a.zip")
+    assert DCNF.load(tmp_path / "a.zip").env_id == "Hopper-v4"
+    trained.save(tmp_path / "b.zip")
+    assert DCNF.load(tmp_path / "b.zip").env_id is None
+    # flows saved before the env_id key existed named their task among their other fields
+    older = _with_metadata(trained, tmp_path, lambda m: m.update(env_id=None, extra={"env_id": "Walker2d-v4"}))
+    assert DCNF.load(older).env_id == "Walker2d-v4"
+
+
+def test_log_prob_takes_lists_and_refuses_wrong_shapes_in_one_line(trained):
+    assert trained.log_prob([[1.0, 0.0, 0.0]]).shape == (1,)
+    with pytest.raises(SLILInputError, match=r"states have shape \(1, 2\), this flow expects \(n, 3\)"):
+        trained.log_prob([[1.0, 2.0]])
+    with pytest.raises(SLILInputError, match="states are not an array of numbers"):
+        trained.log_prob([[1.0, 2.0, 3.0], [1.0]])
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(n_iterations=0), "n_iterations must be a whole number >= 1"),
+    (dict(batch_size=0), "batch_size"), (dict(learning_rate=-1.0), "learning_rate"),
+    (dict(validation_fraction=1.0), "validation_fraction"),
+])
+def test_fit_refuses_bad_arguments(kwargs, message):
+    with pytest.raises(SLILInputError, match=message):
+        DCNF(3, hidden_dims=(4,), device="cpu").fit(_ring(50), progress_bar=False, **kwargs)
+
+
+def test_validation_holds_out_whole_trajectories(monkeypatch):
+    """Neighbouring states of one trajectory used to sit on both sides of the split."""
+    states = _ring(400)
+    groups = np.repeat(np.arange(20), 20)
+    seen = {}
+    original = DCNF.calibrate
+
+    def spy(self, expert_states, *args, **kwargs):
+        seen["train"] = np.asarray(expert_states)
+        return original(self, expert_states, *args, **kwargs)
+
+    monkeypatch.setattr(DCNF, "calibrate", spy)
+    flow = DCNF(3, hidden_dims=(4,), device="cpu").fit(states, n_iterations=2, progress_bar=False, groups=groups)
+    assert flow.training_summary["validation_split"] == "trajectory"
+    assert flow.training_summary["n_validation"] == 40  # two whole trajectories: 10% of 400 states
+    train_rows = {tuple(row) for row in seen["train"]}
+    held_groups = {g for g, row in zip(groups, states, strict=True) if tuple(row) not in train_rows}
+    assert len(held_groups) == 2
+    assert all(tuple(row) not in train_rows for g, row in zip(groups, states, strict=True) if g in held_groups)
+    bare = DCNF(3, hidden_dims=(4,), device="cpu").fit(states, n_iterations=2, progress_bar=False)
+    assert bare.training_summary["validation_split"] == "state"
+    with pytest.raises(SLILInputError, match=r"groups has shape \(3,\)"):
+        DCNF(3, hidden_dims=(4,), device="cpu").fit(states, n_iterations=2, progress_bar=False, groups=[0, 1, 2])
+    with pytest.warns(UserWarning, match="single trajectory"):
+        DCNF(3, hidden_dims=(4,), device="cpu").fit(states, n_iterations=2, progress_bar=False,
+                                                     groups=np.zeros(400))
