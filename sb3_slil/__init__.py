@@ -13,6 +13,7 @@ _LAZY = {
     "SLIL": "sb3_slil.slil",
     "DCNF": "sb3_slil.flows",
     "DCNFRewardWrapper": "sb3_slil.wrappers",
+    "VecDCNFRewardWrapper": "sb3_slil.wrappers",
 }
 
 __all__ = ["__version__", *_LAZY]

@@ -2,7 +2,8 @@
 
 The network is FFJORD's concat-squash MLP: every layer is ``(W z + b) * sigmoid(A c + a) + B c`` with the
 context ``c = [t]`` (``[t, σ]`` for SoftFlow), tanh between layers and a linear last layer.  Because tanh is
-bounded, f is bounded in z, so a fixed-step solve of any finite state stays finite (DESIGN §5).
+bounded, f is bounded in z, so a fixed-step solve of any finite state stays finite — an out-of-distribution
+state still gets a finite (if very low) log-density, never NaN.
 
 Divergence, kept separate from the integrator so it can be swapped:
 
