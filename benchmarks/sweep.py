@@ -38,7 +38,7 @@ def _parse_shard(text: str):
 
 
 def _parse_override(text: str, experiment):
-    """``KEY=VALUE`` with VALUE as JSON (``1e-3``, ``true``, ``[64, 64]``, ``{"net_arch": [16]}``), else a string."""
+    """``KEY=VALUE``, VALUE read as JSON (``1e-3``, ``true``, ``[64, 64]``, ``{"net_arch": [16]}``) or a string."""
     key, sep, raw = text.partition("=")
     if not sep or not key.isidentifier():
         raise _CliError(f"--set {text!r}: expected KEY=VALUE with KEY a name, e.g. --set lambda_gate=3")

@@ -36,7 +36,7 @@ def training_env_seeds(seed: int, chunk: int, n_envs: int) -> List[int]:
 
 
 def evaluation_env_seeds(seed: int, n_episodes: int) -> List[int]:
-    """Env seeds of a cell's evaluation episodes (the same at every evaluation, so curves compare like with like)."""
+    """Env seeds of a cell's evaluation episodes (the same at every evaluation: curves compare like with like)."""
     _check_seed(seed)
     if not 1 <= n_episodes <= BLOCK:
         raise ValueError(f"n_episodes must be in [1, {BLOCK}], got {n_episodes}")

@@ -1,0 +1,178 @@
+"""The sweep runner (benchmarks/sweep.py): rows, resume after a kill, shards, failures, CLI errors, seed rule."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
+sys.path.insert(0, str(BENCHMARKS))  # benchmarks/ is scripts, not an installed package
+
+import sweep  # noqa: E402, I001
+from runner import experiments  # noqa: E402
+from runner.cells import Cell  # noqa: E402
+from runner.seeds import (  # noqa: E402
+    EVAL_OFFSET,
+    assert_disjoint,
+    evaluation_env_seeds,
+    training_env_seeds,
+)
+from runner.store import VOLATILE_COLUMNS  # noqa: E402
+from runner.sweep import shard  # noqa: E402
+
+#: pinned, so that a commit made elsewhere during the tests does not start their cells afresh
+PACKAGE = {"SB3_SLIL_SWEEP_PACKAGE": "test-package"}
+
+
+def _run(results, cache, *args):
+    """``sweep.main`` in this process, with its own cache folder."""
+    with pytest.MonkeyPatch.context() as patch:
+        for key, value in {**PACKAGE, "SB3_SLIL_CACHE": str(cache)}.items():
+            patch.setenv(key, value)
+        return sweep.main([*args, "--results-dir", str(results), "--no-progress"])
+
+
+def _rows(path):
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _content(rows):
+    """Rows without the columns that differ between two runs of the same cells (dates, timings, command)."""
+    drop = set(VOLATILE_COLUMNS) | {"train_s"}
+    return sorted((tuple(sorted((k, v) for k, v in r.items() if k not in drop)) for r in rows))
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    root = tmp_path_factory.mktemp("uninterrupted")
+    assert _run(root / "results", root / "cache", "smoke", "--workers", "2") == 0
+    return _rows(root / "results" / "smoke.csv")
+
+
+def test_smoke_through_the_process_pool_gives_curve_rows(uninterrupted):
+    grid = experiments.get("smoke").grid()
+    assert sorted({r["cell_id"] for r in uninterrupted}) == sorted(c.id for c in grid)
+    assert len(uninterrupted) == 2 * len(grid)  # evaluations at 256 and 512 steps
+    for row in uninterrupted:
+        assert row["package"] == "test-package" and row["machine"] and row["date"] and row["command"]
+        assert 0 <= float(row["mean_length"]) <= 500 and row["eval_episodes"] == "3"
+        assert int(row["eval_seeds"].split("-")[0]) >= EVAL_OFFSET
+
+
+def test_killed_sweep_resumes_without_duplicates_and_same_numbers(tmp_path, uninterrupted):
+    results, cache = tmp_path / "results", tmp_path / "cache"
+    env = {**os.environ, **PACKAGE, "SB3_SLIL_CACHE": str(cache)}
+    proc = subprocess.Popen([sys.executable, str(BENCHMARKS / "sweep.py"), "smoke", "--workers", "1",
+                             "--results-dir", str(results), "--no-progress"], env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    csv_path, deadline = results / "smoke.csv", time.time() + 120
+    try:
+        # kill the runner and its worker once the first cell is filed and the second has begun
+        while time.time() < deadline and proc.poll() is None:
+            if csv_path.is_file() and len({r["cell_id"] for r in _rows(csv_path)}) >= 1:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the sweep finished before it could be killed"
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    filed = _rows(csv_path)
+    assert len({r["cell_id"] for r in filed}) == 1 and len(filed) == 2
+    assert _run(results, cache, "smoke", "--workers", "1") == 0
+    resumed = _rows(csv_path)
+    assert len(resumed) == len(uninterrupted)  # every cell exactly once
+    assert _content(resumed) == _content(uninterrupted)
+    assert _run(results, cache, "smoke") == 0 and _rows(csv_path) == resumed  # nothing left to do
+
+
+def test_cell_terminated_mid_training_resumes_from_its_checkpoint(tmp_path, uninterrupted):
+    results, cache = tmp_path / "results", tmp_path / "cache"
+    env = {**os.environ, **PACKAGE, "SB3_SLIL_CACHE": str(cache)}
+    proc = subprocess.Popen([sys.executable, str(BENCHMARKS / "sweep.py"), "smoke", "--workers", "2",
+                             "--results-dir", str(results), "--no-progress"], env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    try:
+        # SIGTERM as soon as a cell has its first checkpoint (256 of its 512 steps)
+        while time.time() < deadline and proc.poll() is None and not list(cache.glob("sweeps/smoke/*/run/latest")):
+            time.sleep(0.02)
+        assert proc.poll() is None, "the sweep finished before it could be stopped"
+        os.killpg(proc.pid, signal.SIGTERM)
+    finally:
+        proc.wait()
+    assert _run(results, cache, "smoke", "--workers", "2") == 0
+    assert _content(_rows(results / "smoke.csv")) == _content(uninterrupted)
+
+
+def test_shards_cover_the_grid_without_overlap(capsys):
+    cells = [Cell.make("x", "CartPole-v1", "slil", n, seed, 100) for n in (1, 5, 25) for seed in range(3)]
+    first, second = shard(cells, 0, 2), shard(cells, 1, 2)
+    assert not set(first) & set(second) and sorted(first + second, key=Cell.key) == sorted(cells, key=Cell.key)
+    printed = []
+    for part in ("0/2", "1/2"):
+        assert sweep.main(["smoke", "--shard", part, "--dry-run", "--results-dir", "/nonexistent"]) == 0
+        printed.append({line.split()[-1] for line in capsys.readouterr().out.splitlines()[:-1]})
+    assert not printed[0] & printed[1]
+    assert printed[0] | printed[1] == {c.id for c in experiments.get("smoke").grid()}
+
+
+def _grid_with_a_bad_cell():
+    return [Cell.make("fails_once", "CartPole-v1", "none", None, seed, 1) for seed in range(3)]
+
+
+def _run_or_raise(cell, workdir):
+    if cell.seed == 1:
+        raise ValueError("cell 1 is broken\nsecond line")
+    return [{"value": cell.seed}]
+
+
+def test_a_failing_cell_is_recorded_and_the_others_finish(tmp_path):
+    experiments.register(experiments.Experiment("fails_once", _grid_with_a_bad_cell, _run_or_raise))
+    status = _run(tmp_path, tmp_path / "cache", "fails_once", "--workers", "2")
+    assert status == 1  # one failed cell
+    rows, failures = _rows(tmp_path / "fails_once.csv"), _rows(tmp_path / "fails_once.failures.csv")
+    assert sorted(r["value"] for r in rows) == ["0", "2"]
+    assert [f["error"] for f in failures] == ["ValueError: cell 1 is broken"]
+    assert "cell 1 is broken" in Path(failures[0]["log"]).read_text()  # the traceback is in the cell's log
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["nope"], "unknown experiment 'nope'; known experiments: "),
+    (["smoke", "--set", "lambda_gate"], "expected KEY=VALUE"),
+    (["smoke", "--set", "lamda_gate=3"], "SLIL takes no argument 'lamda_gate'"),
+    (["smoke", "--shard", "2/2"], "need 0 <= I < N"),
+])
+def test_bad_input_is_one_line(args, expected, capsys):
+    assert sweep.main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and expected in err
+    if args == ["nope"]:
+        assert "smoke" in err
+
+
+def test_evaluation_seeds_never_overlap_training_seeds():
+    train = {s for seed in (0, 1, 7, 999) for chunk in range(0, 3000, 7) for n_envs in (1, 8, 64)
+             for s in training_env_seeds(seed, chunk, n_envs)}
+    evaluation = {s for seed in (0, 1, 7, 999) for s in evaluation_env_seeds(seed, 1000)}
+    assert not train & evaluation and max(train) < EVAL_OFFSET <= min(evaluation)
+    assert_disjoint(train, evaluation)
+    with pytest.raises(AssertionError):
+        assert_disjoint([EVAL_OFFSET + 3], [EVAL_OFFSET + 3])
+    with pytest.raises(ValueError):
+        training_env_seeds(1000, 0, 1)
+
+
+def test_cell_ids_are_stable_and_readable():
+    cell = Cell.make("e", "sb3_slil/Reacher4-v0", "bc_only", 4, 2, 1000, {"lambda_gate": 3})
+    again = Cell.make("e", "sb3_slil/Reacher4-v0", "bc_only", 4, 2, 1000, {"lambda_gate": 3})
+    assert cell == again and cell.id == again.id and hash(cell) == hash(again)
+    assert cell.id.startswith("sb3-slil-Reacher4-v0_bc-only_n4_s2_t1000_lambda-gate=3_")
+    assert cell.id != Cell.make("f", "sb3_slil/Reacher4-v0", "bc_only", 4, 2, 1000, {"lambda_gate": 3}).id
+    with pytest.raises(ValueError, match="not JSON"):
+        Cell.make("e", "CartPole-v1", "slil", None, 0, 1, {"x": object()})
