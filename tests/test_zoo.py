@@ -34,6 +34,9 @@ def test_every_yaml_key_is_a_real_slil_or_ppo_argument(env_id):
     if isinstance(entry.get("normalize"), str):
         assert isinstance(ast.literal_eval(entry["normalize"]), dict)
     assert entry["lambda_gate"] >= 1
+    from sb3_slil.rewards import REWARD_MODES
+
+    assert entry.get("reward", "soft") in REWARD_MODES
 
 
 def test_repository_yaml_is_the_packaged_one():
@@ -68,7 +71,7 @@ def test_rl_zoo_train_and_enjoy_in_a_subprocess(cartpole_flow, tmp_path):
     logs = tmp_path / "logs"
     train = subprocess.run(
         [sys.executable, "-m", "rl_zoo3.train", "--algo", "slil", "--env", "CartPole-v1", "-n", "256", "-f",
-         str(logs), "--eval-freq", "-1", "-params", f"flow:'{cartpole_flow}'", "n_envs:2", "n_steps:32"],
+         str(logs), "--eval-freq", "-1", "-params", f"flow:'{cartpole_flow}'", "n_envs:2", "n_steps:32", "reward:'calibrated'"],
         capture_output=True, text=True, timeout=300)
     assert train.returncode == 0, train.stdout[-2000:] + train.stderr[-2000:]
     assert f"Loading hyperparameters from: {HYPERPARAMS}" in train.stdout
@@ -76,6 +79,7 @@ def test_rl_zoo_train_and_enjoy_in_a_subprocess(cartpole_flow, tmp_path):
     assert model_path.is_file()
     model = SLIL.load(model_path, device="cpu")
     assert model.lambda_gate == 2 and model.num_timesteps == 256
+    assert model.reward == "calibrated"  # a reward mode chosen in the zoo config reaches the model
     enjoy = subprocess.run(
         [sys.executable, "-m", "rl_zoo3.enjoy", "--algo", "slil", "--env", "CartPole-v1", "-f", str(logs), "-n",
          "50", "--no-render"], capture_output=True, text=True, timeout=300)

@@ -2,8 +2,9 @@
 #
 # Every entry trains from the package's bundled demonstrations and pretrained flow of that env (SLIL's
 # `demonstrations` and `flow` default to the env id; name a file or another id to change them).
-# Observations are normalized for the policy only; the density reward is already calibrated to about [-1, 3],
-# so VecNormalize leaves rewards alone. lambda_gate: 2 is the paper's stable choice (§5.4).
+# Observations are normalized for the policy only; the density reward is already calibrated (reward: soft is
+# 0 at its floor and about 1 on the expert's states), so VecNormalize leaves rewards alone. `reward` also takes
+# calibrated or raw (the paper's literal log-density). lambda_gate: 2 is the paper's stable choice (§5.4).
 
 default: &slil-defaults
   policy: 'MlpPolicy'
@@ -21,6 +22,7 @@ default: &slil-defaults
   lambda_gate: 2
   bc_coef: 1.0
   bc_batch_size: 256
+  reward: soft
 
 CartPole-v1:
   <<: *slil-defaults
