@@ -176,3 +176,9 @@ def test_cell_ids_are_stable_and_readable():
     assert cell.id != Cell.make("f", "sb3_slil/Reacher4-v0", "bc_only", 4, 2, 1000, {"lambda_gate": 3}).id
     with pytest.raises(ValueError, match="not JSON"):
         Cell.make("e", "CartPole-v1", "slil", None, 0, 1, {"x": object()})
+
+
+def test_smoke_through_a_local_ray_instance_gives_the_same_rows(tmp_path, uninterrupted):
+    pytest.importorskip("ray")
+    assert _run(tmp_path / "results", tmp_path / "cache", "smoke", "--backend", "ray", "--workers", "2") == 0
+    assert _content(_rows(tmp_path / "results" / "smoke.csv")) == _content(uninterrupted)
