@@ -1,4 +1,5 @@
-"""Stage 1 of SLIL: the expert state density (DCNF) and its CNF and SoftFlow baselines.
+"""Stage 1 of SLIL ("SLIL: Stabilized Likelihood-based Imitation Learning", ICLR 2022 submission on OpenReview):
+the expert state density (DCNF) and its CNF and SoftFlow baselines.
 
 ``DCNF(dim).fit(states)``, ``.log_prob``, ``.sample``, ``.encode``, ``.save`` / ``DCNF.load``;
 ``load_pretrained(env_id)`` for the bundled flow of a task; command line ``python -m sb3_slil.flows --help``.

@@ -81,7 +81,7 @@ def _run(args) -> None:
         from sb3_slil.common.env_ids import check_same_env
         from sb3_slil.experts.demonstrations import load_demonstrations
         from sb3_slil.flows.dcnf import DCNF
-        from sb3_slil.metrics import latent_emd, test_log_likelihood, trajectory_states
+        from sb3_slil.metrics import latent_emd, latent_marginal_w1_sum, test_log_likelihood, trajectory_states
 
         flow = DCNF.load(args.path)
         check_same_env(flow.env_id, args.env, f"flow {args.path}", args.allow_other_env,
@@ -92,6 +92,7 @@ def _run(args) -> None:
                                  f"{states.shape[1]}")
         print(json.dumps({"env_id": args.env, "test_trajectories": args.n_test, "test_states": len(states),
                           "test_log_likelihood": test_log_likelihood(flow, states),
+                          "latent_w1_sum": latent_marginal_w1_sum(flow, states, args.emd_points),
                           "latent_emd": latent_emd(flow, states, args.emd_points),
                           "emd_points": args.emd_points}, indent=2))
     else:
