@@ -1,0 +1,165 @@
+"""``ablation``: what each term of SLIL's objective adds (density-reward issue, item 6).
+
+Walker2d-v4, Hopper-v4 (500k env steps) and sb3_slil/Reacher4-v0 (300k) × {4, 25} demonstrations × the learners
+of ``sb3_slil.slil.ABLATIONS`` — ``slil`` (both terms of Eq. 4, the default reward), ``bc_only`` (the BC term
+alone: same network, optimizer and expert samples per iteration, no density reward and no PPO update),
+``density_only`` (the density reward alone, ``bc_coef=0``) and ``slil_raw`` (both terms, the paper's literal
+reward log P_E(s)) — × seeds 0-2, each trained from ``hyperparams/slil.yml`` as RL-Zoo reads it.  A run with N
+demonstrations clones those N and gets a flow trained on the same N only.  Evaluation: 20 episodes on env seeds
+no training used, the env's true reward, deterministic policy; Reacher also reports the fingertip's final
+distance to the nearest target, the share of episodes ending within 5 cm and the modes reached.
+
+The grid is ordered by what the issue asks first (4 demonstrations, SLIL against its BC term alone), so a sweep
+cut short by a session's end has the rows that matter most; a rerun resumes where it stopped::
+
+    python benchmarks/sweep.py ablation [--workers 2]
+    python benchmarks/sweep.py ablation --report-only
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Dict, List
+
+from runner.cells import Cell
+from runner.experiments import Experiment
+
+TASKS = {"Walker2d-v4": 500_000, "Hopper-v4": 500_000, "sb3_slil/Reacher4-v0": 300_000}
+METHODS = ("slil", "bc_only", "density_only", "slil_raw")
+DEMONSTRATIONS = (4, 25)
+SEEDS = (0, 1, 2)
+N_EVAL = 20
+#: env steps between evaluations (and checkpoints)
+EVAL_EVERY = {"sb3_slil/Reacher4-v0": 25_000}
+DEFAULT_EVAL_EVERY = 50_000
+#: curves are compared over their last evaluations: single evaluations of Hopper swing by ±0.3
+TAIL = 3
+
+
+def grid() -> List[Cell]:
+    cells = []
+    priority = [(4, ("slil", "bc_only")), (4, ("density_only", "slil_raw")), (25, METHODS)]
+    for n_demos, methods in priority:
+        for seed in SEEDS:
+            for task, steps in TASKS.items():
+                for method in methods:
+                    cells.append(Cell.make("ablation", task, method, n_demos, seed, steps))
+    return cells
+
+
+def run(cell: Cell, workdir: Path) -> List[Dict]:
+    from runner.train import train_slil_cell
+
+    return train_slil_cell(cell, workdir, EVAL_EVERY.get(cell.task, DEFAULT_EVAL_EVERY), N_EVAL)
+
+
+def check_override(key, value) -> None:
+    from runner.train import check_slil_override
+
+    check_slil_override(key, value)
+
+
+def _tail_means(rows: List[Dict[str, str]]):
+    """Per (task, demos, method, package): one entry per seed, each the mean over its last TAIL evaluations."""
+    import numpy as np
+
+    curves: Dict[tuple, List[Dict[str, str]]] = {}
+    for row in rows:
+        key = (row["task"], row["n_demonstrations"], row["method"], row["package"], row["seed"])
+        curves.setdefault(key, []).append(row)
+    groups: Dict[tuple, List[Dict[str, float]]] = {}
+    for (task, n_demos, method, package, seed), curve in curves.items():
+        curve = sorted(curve, key=lambda r: int(r["env_steps"]))[-TAIL:]
+        summary = {"seed": int(seed), "env_steps": int(curve[-1]["env_steps"])}
+        for column in ("scaled_return", "mean_length", "final_distance", "near_target"):
+            values = [float(r[column]) for r in curve if r.get(column) not in (None, "")]
+            if values:
+                summary[column] = float(np.mean(values))
+        if curve[-1].get("mode_frequencies"):
+            summary["mode_frequencies"] = json.loads(curve[-1]["mode_frequencies"])
+        groups.setdefault((task, n_demos, method, package), []).append(summary)
+    return groups
+
+
+def _plot(rows: List[Dict[str, str]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    tasks = [t for t in TASKS if any(r["task"] == t for r in rows)]
+    demos = sorted({r["n_demonstrations"] for r in rows}, key=int)
+    if not tasks:
+        return
+    fig, axes = plt.subplots(len(demos), len(tasks), figsize=(4.5 * len(tasks), 3.4 * len(demos)), squeeze=False)
+    for i, n_demos in enumerate(demos):
+        for j, task in enumerate(tasks):
+            ax = axes[i][j]
+            for method in METHODS:
+                curves: Dict[str, Dict[int, float]] = {}
+                for r in rows:
+                    if (r["task"], r["n_demonstrations"], r["method"]) == (task, n_demos, method):
+                        curves.setdefault(r["seed"], {})[int(r["env_steps"])] = float(r["scaled_return"])
+                if not curves:
+                    continue
+                steps = sorted(set.intersection(*(set(c) for c in curves.values())))
+                if not steps:
+                    continue
+                values = np.array([[c[s] for s in steps] for c in curves.values()])
+                mean = values.mean(0)
+                ax.plot(steps, mean, label=f"{method} ({len(curves)} seeds)")
+                ax.fill_between(steps, values.min(0), values.max(0), alpha=0.15)
+            ax.axhline(1.0, color="gray", lw=0.8, ls="--")
+            ax.axhline(0.0, color="gray", lw=0.8, ls=":")
+            ax.set_title(f"{task}, {n_demos} demonstrations", fontsize=9)
+            ax.set_xlabel("env steps")
+            ax.set_ylabel("scaled return")
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
+    import numpy as np
+    from common import write_section
+
+    groups = _tail_means(rows)
+    lines = ["![ablation learning curves](ablation.png)", "",
+             f"Scaled return (expert 1, uniform random 0): per seed the mean of its last {TAIL} evaluations "
+             f"({N_EVAL} episodes each, env seeds no training used, true reward, deterministic policy); "
+             "mean ± std over seeds. Reacher: final fingertip distance to the nearest target, share of "
+             "episodes ending within 5 cm, and the modes (nearest target at the end) of the last evaluation.", "",
+             "| task | demos | learner | package | seeds | env steps (min over seeds) | scaled return | "
+             "episode length | Reacher: final distance (cm) | within 5 cm | modes (last eval., mean) |",
+             "|---|---:|---|---|---|---:|---:|---:|---:|---:|---|"]
+    order = {m: i for i, m in enumerate(METHODS)}
+    for (task, n_demos, method, package), group in sorted(
+            groups.items(), key=lambda kv: (list(TASKS).index(kv[0][0]) if kv[0][0] in TASKS else 9,
+                                            int(kv[0][1]), order.get(kv[0][2], 9), kv[0][3])):
+        scaled = [g["scaled_return"] for g in group]
+        seeds = ", ".join(str(g["seed"]) for g in sorted(group, key=lambda g: g["seed"]))
+        cells = [task, n_demos, method, f"`{package}`", seeds, f"{min(g['env_steps'] for g in group):,}",
+                 f"{np.mean(scaled):.2f} ± {np.std(scaled):.2f}",
+                 f"{np.mean([g['mean_length'] for g in group]):.0f}"]
+        if "final_distance" in group[0]:
+            modes = np.mean([g["mode_frequencies"] for g in group if "mode_frequencies" in g], axis=0)
+            cells += [f"{100 * np.mean([g['final_distance'] for g in group]):.1f}",
+                      f"{np.mean([g['near_target'] for g in group]):.2f}", " ".join(f"{m:.2f}" for m in modes)]
+        else:
+            cells += ["", "", ""]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "Learners (`sb3_slil.slil.ABLATIONS`): `slil` both terms of Eq. 4 with the default reward; "
+              "`bc_only` the BC term alone (same network, optimizer and expert samples per iteration; its "
+              "rollouts only count env steps); `density_only` the density reward alone (`bc_coef=0`); "
+              "`slil_raw` both terms with the paper's literal reward log P_E(s). Raw rows (learning curves): "
+              "`benchmarks/results/ablation.csv`."]
+    _plot(rows, results_dir / "ablation.png")
+    write_section("ablation", "Ablation: what the density reward adds beyond the BC term (density-reward issue)",
+                  lines)
+
+
+EXPERIMENTS = [Experiment("ablation", grid, run, report, check_override, seconds_per_step=1.5e-3,
+                          description="SLIL vs its BC term alone, its density reward alone and the raw reward")]
