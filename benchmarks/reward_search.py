@@ -3,8 +3,9 @@
 Trains SLIL variants — above all ``bc_coef=0``, the density reward alone, where a reward that pays for dying or
 that is flat off the expert's manifold shows at once — and evaluates them with the env's true reward on env
 seeds that no training run uses (10,000 + 100·seed + episode; training envs are seeded from ``seed``).
-One row per (task, variant, seed, evaluation point) goes to ``results/reward_search.csv`` when the run
-finishes; a finished (task, variant, seed, package) is skipped on rerun.
+One row per (task, variant, seed, evaluation point) goes to ``results/reward_search.csv`` as soon as it is
+measured; a finished (task, variant, seed, package) is skipped on rerun (an unfinished one starts again: these
+runs are minutes long).  ``--import-log`` adds the rows a killed run printed (its log holds them verbatim).
 
     python benchmarks/reward_search.py --env Walker2d-v4 --variant density_soft --seed 0 --timesteps 500000
     python benchmarks/reward_search.py --report-only
@@ -43,7 +44,7 @@ def eval_seed(seed: int) -> int:
 
 
 def run(env_id: str, variant: str, seed: int, timesteps: int, eval_every: int, n_eval: int,
-        n_demonstrations) -> list:
+        n_demonstrations) -> None:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -57,7 +58,7 @@ def run(env_id: str, variant: str, seed: int, timesteps: int, eval_every: int, n
         venv = VecNormalize(venv, **config.normalize_kwargs)
     model = SLIL(config.policy, venv, seed=seed, device="cpu", n_demonstrations=n_demonstrations,
                  **{**config.algo_kwargs, **VARIANTS[variant]})
-    rows, started = [], time.perf_counter()
+    started = time.perf_counter()
     while model.num_timesteps < timesteps:
         model.learn(eval_every, reset_num_timesteps=False)
         last = model.num_timesteps >= timesteps
@@ -65,14 +66,14 @@ def run(env_id: str, variant: str, seed: int, timesteps: int, eval_every: int, n
                                   model.get_vec_normalize_env())
         extra = {key: (round(value, 4) if isinstance(value, float) else " ".join(map(str, value)))
                  for key, value in result.items() if key in ("final_distance", "near_target", "mode_frequencies")}
-        rows.append({"env_id": env_id, "variant": variant, "seed": seed, "n_demonstrations": n_demonstrations or
-                     "all", "env_steps": model.num_timesteps, "mean_return": round(result["mean_return"], 2),
-                     "scaled_return": round(result["scaled_return"], 4), **extra,
-                     "mean_length": result["mean_length"], "eval_episodes": result["episodes"],
-                     "wall_s": round(time.perf_counter() - started, 1), "package": code_version()["package"],
-                     "code": code_version()["commit"]})
-        print(rows[-1], flush=True)
-    return rows
+        row = {"env_id": env_id, "variant": variant, "seed": seed, "n_demonstrations": n_demonstrations or "all",
+               "env_steps": model.num_timesteps, "mean_return": round(result["mean_return"], 2),
+               "scaled_return": round(result["scaled_return"], 4), **extra,
+               "mean_length": result["mean_length"], "eval_episodes": result["episodes"],
+               "wall_s": round(time.perf_counter() - started, 1), "package": code_version()["package"],
+               "code": code_version()["commit"]}
+        print(row, flush=True)
+        append_row(CSV, row)
 
 
 def report() -> None:
@@ -112,9 +113,17 @@ def main() -> None:
     parser.add_argument("--n-demonstrations", type=int, default=None)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--report-only", action="store_true")
+    parser.add_argument("--import-log", default=None, help="add the rows a killed run of this script printed")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    if not args.report_only:
+    if args.import_log:
+        import ast
+
+        with open(args.import_log) as handle:
+            for line in handle:
+                if line.startswith("{'env_id'"):
+                    append_row(CSV, ast.literal_eval(line))
+    elif not args.report_only:
         done = {(r["env_id"], r["variant"], int(r["seed"]), r["n_demonstrations"], r["package"])
                 for r in read_rows(CSV) if int(r["env_steps"]) >= args.timesteps}
         for env_id in args.env or ["Walker2d-v4"]:
@@ -123,9 +132,8 @@ def main() -> None:
                     key = (env_id, variant, seed, str(args.n_demonstrations or "all"), code_version()["package"])
                     if key in done:
                         continue
-                    for row in run(env_id, variant, seed, args.timesteps, args.eval_every, args.eval_episodes,
-                                   args.n_demonstrations):
-                        append_row(CSV, row)
+                    run(env_id, variant, seed, args.timesteps, args.eval_every, args.eval_episodes,
+                        args.n_demonstrations)
     report()
 
 
