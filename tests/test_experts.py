@@ -158,3 +158,14 @@ def test_atomic_write_gives_ordinary_permissions(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert (tmp_path / "f.txt").stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_evaluate_learner_seeds_episodes_and_reports_reacher_distances():
+    from sb3_slil.experts.evaluation import evaluate_learner
+
+    expert = load_expert("sb3_slil/Reacher2-v0")
+    first = evaluate_learner(expert, "sb3_slil/Reacher2-v0", 2, 1_000_000)
+    again = evaluate_learner(load_expert("sb3_slil/Reacher2-v0"), "sb3_slil/Reacher2-v0", 2, 1_000_000)
+    assert first == again and first["seeds"] == (1_000_000, 1_000_001) and first["mean_length"] == 50
+    assert len(first["mode_frequencies"]) == 2 and 0 <= first["near_target"] <= 1
+    assert first["final_distance"] < 0.05 and first["scaled_return"] > 0.8  # the expert reaches its targets

@@ -182,3 +182,33 @@ def test_smoke_through_a_local_ray_instance_gives_the_same_rows(tmp_path, uninte
     pytest.importorskip("ray")
     assert _run(tmp_path / "results", tmp_path / "cache", "smoke", "--backend", "ray", "--workers", "2") == 0
     assert _content(_rows(tmp_path / "results" / "smoke.csv")) == _content(uninterrupted)
+
+
+def test_slil_cells_read_slil_yml_as_rl_zoo_does_normalize_included():
+    from runner.train import slil_setup
+
+    from sb3_slil.common.zoo_config import slil_config, slil_hyperparams_file
+    from sb3_slil.zoo import HYPERPARAMS
+
+    assert slil_hyperparams_file() == HYPERPARAMS
+    hopper = slil_config("Hopper-v4")
+    assert hopper.normalize_kwargs == {"norm_obs": True, "norm_reward": False, "gamma": 0.99}
+    assert "normalize" not in hopper.algo_kwargs and "n_envs" not in hopper.algo_kwargs
+    assert slil_config("CartPole-v1").normalize_kwargs is None and slil_config("CartPole-v1").n_envs == 8
+    kwargs, n_envs, normalize = slil_setup(Cell.make("e", "Hopper-v4", "slil", 4, 0, 10, {"lambda_gate": 3,
+                                                                                          "n_envs": 2}))
+    assert kwargs["lambda_gate"] == 3 and kwargs["n_demonstrations"] == 4 and kwargs["n_steps"] == 512
+    assert n_envs == 2 and normalize == hopper.normalize_kwargs
+
+
+def test_first_result_report_keeps_the_rows_from_before_the_runner(tmp_path):
+    import shutil
+
+    shutil.copy(BENCHMARKS / "results" / "first_result.csv", tmp_path / "first_result.csv")
+    assert sweep.main(["first_result", "--report-only", "--results-dir", str(tmp_path)]) == 0
+    section = (tmp_path / "RESULTS.md").read_text()
+    assert "| Walker2d-v4 | BC | 0, 1, 2 | – | 0.75 ± 0.10 |" in section
+    assert (tmp_path / "first_result.png").is_file()
+    from runner.store import ResultStore
+
+    assert ResultStore(tmp_path, "first_result").done_ids(None) == set()  # old rows are kept, never "done"

@@ -71,7 +71,9 @@ class ResultStore:
 
     def done_ids(self, package: Optional[str]) -> set:
         """Ids of the cells finished by package version ``package`` (None: by any version)."""
-        return {r["cell_id"] for r in self.rows() if package is None or r.get("package") == package}
+        # rows without a cell_id are an experiment's older rows from before the runner: kept, never "done"
+        return {r["cell_id"] for r in self.rows() if r.get("cell_id") and (package is None
+                                                                          or r.get("package") == package)}
 
     def record(self, rows: Sequence[Dict[str, object]]) -> bool:
         """Add one finished cell's rows (all with the same ``cell_id`` and ``package``) in one atomic replace;
@@ -84,7 +86,7 @@ class ResultStore:
         (cell_id, package), = keys
         with _locked(self.path):
             existing = self.rows()
-            if any(r["cell_id"] == cell_id and r.get("package") == str(package) for r in existing):
+            if any(r.get("cell_id") == cell_id and r.get("package") == str(package) for r in existing):
                 return False
             _write_csv(self.path, [*existing, *rows])
         return True

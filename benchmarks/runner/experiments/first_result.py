@@ -1,0 +1,190 @@
+"""``first_result``: SLIL against BC on Walker2d-v4 and Hopper-v4 (SLIL issue, item 5), on the runner.
+
+SLIL cells: ``hyperparams/slil.yml`` (VecNormalize as RL-Zoo applies it), the 25 bundled demonstrations and the
+pretrained flow, 1M env steps, evaluated every 50k steps on 10 episodes.  BC cells: ``imitation``'s BC on the
+same demonstrations (70/30 train/validation split, as in the paper; the epoch with the lowest validation loss),
+SLIL's default network, evaluated once.  Rows made before the runner existed (columns ``env_id``/``algo``, no
+``cell_id``, evaluated on env seeds ``100 + seed``) stay in ``results/first_result.csv`` and in the report.
+
+    python benchmarks/sweep.py first_result [--workers 2]
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+from typing import Dict, List
+
+from runner.cells import Cell
+from runner.experiments import Experiment
+
+TASKS, SEEDS, TIMESTEPS = ("Walker2d-v4", "Hopper-v4"), (0, 1, 2), 1_000_000
+EVAL_EVERY, N_EVAL, BC_EPOCHS = 50_000, 10, 50
+
+
+def grid() -> List[Cell]:
+    return [Cell.make("first_result", task, method, None, seed, TIMESTEPS if method == "slil" else 0)
+            for task in TASKS for seed in SEEDS for method in ("bc", "slil")]
+
+
+def run(cell: Cell, workdir: Path) -> List[Dict]:
+    if cell.method == "bc":
+        return [train_bc_cell(cell, N_EVAL, BC_EPOCHS)]
+    from runner.train import train_slil_cell
+
+    return train_slil_cell(cell, workdir, EVAL_EVERY, N_EVAL)
+
+
+def train_bc_cell(cell: Cell, n_eval: int, epochs: int) -> Dict:
+    """``imitation`` BC with a 70/30 split, keeping the best validation epoch; one evaluation row."""
+    import gymnasium as gym
+    import numpy as np
+    import torch
+    from imitation.algorithms import bc
+    from imitation.data import rollout, types
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    from runner.seeds import evaluation_env_seeds
+    from sb3_slil.experts import load_demonstrations
+    from sb3_slil.experts.evaluation import evaluate_learner
+
+    rng = np.random.default_rng(cell.seed)
+    trajectories = load_demonstrations(cell.task)[: cell.n_demonstrations]
+    transitions = rollout.flatten_trajectories(trajectories)
+    order = rng.permutation(len(transitions))
+    cut = int(0.7 * len(order))
+
+    def subset(index):  # imitation's Transitions index by int or slice only
+        return types.Transitions(obs=transitions.obs[index], acts=transitions.acts[index],
+                                 infos=transitions.infos[index], next_obs=transitions.next_obs[index],
+                                 dones=transitions.dones[index])
+
+    train, val = subset(order[:cut]), subset(order[cut:])
+    env = gym.make(cell.task)
+    torch.manual_seed(cell.seed)
+    policy = ActorCriticPolicy(env.observation_space, env.action_space, lambda _: 3e-4)  # SLIL's default network
+    trainer = bc.BC(observation_space=env.observation_space, action_space=env.action_space, rng=rng,
+                    policy=policy, demonstrations=train, batch_size=64)
+    best = {"loss": np.inf, "state": None}
+    obs_val, acts_val = torch.as_tensor(val.obs, dtype=torch.float32), torch.as_tensor(val.acts)
+
+    def on_epoch_end():
+        with torch.no_grad():
+            loss = trainer.loss_calculator(trainer.policy, obs_val, acts_val).loss.item()
+        if loss < best["loss"]:
+            best.update(loss=loss, state={k: v.clone() for k, v in trainer.policy.state_dict().items()})
+
+    trainer.train(n_epochs=epochs, on_epoch_end=on_epoch_end, progress_bar=False, log_interval=10**9)
+    trainer.policy.load_state_dict(best["state"])
+    seeds = evaluation_env_seeds(cell.seed, n_eval)
+    result = evaluate_learner(trainer.policy, cell.task, n_eval, seeds[0])
+    return {"env_steps": 0, "mean_return": round(result["mean_return"], 6),
+            "scaled_return": round(result["scaled_return"], 6), "mean_length": result["mean_length"],
+            "std_return": round(result["std_return"], 6), "eval_episodes": n_eval,
+            "eval_seeds": f"{seeds[0]}-{seeds[-1]}"}
+
+
+def _normalized(rows: List[Dict[str, str]]) -> List[Dict[str, str]]:
+    """Old rows (``env_id``, ``algo``) and runner rows (``task``, ``method``) in one shape."""
+    out = []
+    for r in rows:
+        if r.get("cell_id"):
+            out.append({**r, "env_id": r["task"], "algo": {"slil": "SLIL", "bc": "BC"}.get(r["method"],
+                                                                                           r["method"])})
+        else:
+            out.append(dict(r))
+    return out
+
+
+def report(rows: List[Dict[str, str]], results_dir: Path, tail_evals: int = 5) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from common import code_version, write_section
+
+    from sb3_slil.experts import expert_stats
+
+    rows = _normalized(rows)
+    envs = sorted({r["env_id"] for r in rows})
+    if not envs:
+        return
+    fig, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 3.8), squeeze=False)
+    lines = ["![scaled return](first_result.png)", "",
+             "| task | algo | seeds | env steps reached, per seed | scaled return (mean of each seed's last "
+             f"{tail_evals} evaluations; mean ± std over seeds) | mean episode length there | "
+             "expert episode length |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    for ax, env_id in zip(axes[0], envs, strict=True):
+        expert_length = expert_stats(env_id)["expert"]["mean_length"]
+        # SLIL's runs apart by the package version that made them, named by the first commit it ran at; BC's
+        # (independent of SLIL's code) apart only by whether the runner made them (other evaluation seeds)
+        groups = []
+        for algo in ("SLIL", "BC"):
+            by_key: dict = {}
+            for r in rows:
+                if r["env_id"] == env_id and r["algo"] == algo:
+                    key = r.get("package") if algo == "SLIL" else bool(r.get("cell_id"))
+                    by_key.setdefault(key, []).append(r)
+            for key, subset in by_key.items():
+                if len(by_key) == 1:
+                    label = algo
+                elif algo == "SLIL":
+                    label = f"SLIL @{subset[0]['code']}" + (" (this package)" if key == code_version()["package"]
+                                                            else "")
+                else:
+                    label = "BC" if key else "BC (before the runner)"
+                groups.append((algo, label, subset))
+        for color, (algo, label, subset) in enumerate(groups):
+            if algo == "SLIL":
+                steps = sorted({int(r["env_steps"]) for r in subset})
+                curves = np.array([[np.mean([float(r["scaled_return"]) for r in subset
+                                             if int(r["env_steps"]) == s and int(r["seed"]) == seed] or [np.nan])
+                                    for s in steps] for seed in sorted({int(r["seed"]) for r in subset})])
+                ax.plot(steps, np.nanmean(curves, 0), color=f"C{2 * color}", label=f"{label} (mean, min-max)")
+                ax.fill_between(steps, np.nanmin(curves, 0), np.nanmax(curves, 0), color=f"C{2 * color}",
+                                alpha=0.2)
+            else:
+                scores = [float(r["scaled_return"]) for r in subset]
+                ax.axhline(np.mean(scores), color=f"C{2 * color + 1}", ls="--", label=f"{label} (mean, min-max)")
+                ax.axhspan(min(scores), max(scores), color=f"C{2 * color + 1}", alpha=0.15)
+        ax.axhline(1.0, color="k", lw=0.5)
+        ax.set(title=env_id, xlabel="env steps", ylabel="scaled return (expert 1)")
+        ax.legend(loc="lower right")
+        for algo, label, subset in groups:
+            by_seed: dict = {}
+            for r in sorted(subset, key=lambda r: int(r["seed"])):
+                by_seed.setdefault(int(r["seed"]), []).append(r)
+            # each seed's last `tail_evals` evaluations (SLIL: the last 250k steps; a single row for BC)
+            tail = [sorted(rows_, key=lambda r: int(r["env_steps"]))[-tail_evals:] for rows_ in by_seed.values()]
+            scores = [np.mean([float(r["scaled_return"]) for r in t]) for t in tail]
+            lengths = [np.mean([float(r["mean_length"]) for r in t]) for t in tail]
+            reached = ", ".join(f"{int(t[-1]['env_steps']):,}" for t in tail) if algo != "BC" else "–"
+            lines.append(f"| {env_id} | {label} | {', '.join(map(str, by_seed))} | {reached} | "
+                         f"{np.mean(scores):.2f} ± {np.std(scores):.2f} | {np.mean(lengths):.0f} | "
+                         f"{expert_length:.0f} |")
+    fig.tight_layout()
+    fig.savefig(Path(results_dir) / "first_result.png", dpi=120)
+    lines += ["", "The rows come from `python benchmarks/sweep.py first_result` (resumable; `--report-only` "
+              "redraws this section from them); rows made earlier by `python benchmarks/first_result.py` (before "
+              "the runner; evaluated on env seeds 100 + seed) are kept and shown. Scaled return: expert 1, "
+              "uniform random 0 (bundled expert statistics). SLIL: `hyperparams/slil.yml`, 25 bundled "
+              "demonstrations, pretrained flow; BC: `imitation` BC, same network, 70/30 split, best validation "
+              "epoch. Raw rows: "
+              "`benchmarks/results/first_result.csv`; its `code` column is the commit each row was made with and "
+              "`package` the git tree of sb3_slil/ then (runs are keyed by it: another package version starts its "
+              "runs afresh): " + ", ".join(f"`{package}` ({n} rows)" for package, n in Counter(
+                  r.get("package") or "unknown" for r in rows).items()) + "."]
+    write_section("first_result", "First result: SLIL against BC (SLIL issue)", lines,
+                  path=Path(results_dir) / "RESULTS.md")
+
+
+def check_override(key, value) -> None:
+    from runner.train import check_slil_override
+
+    check_slil_override(key, value)
+
+
+EXPERIMENTS = [Experiment("first_result", grid, run, report, check_override, seconds_per_step=2e-3,
+                          description="SLIL against BC on Walker2d-v4 and Hopper-v4, 3 seeds, 1M steps")]
