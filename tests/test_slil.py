@@ -124,15 +124,16 @@ def test_open_gate_minibatch_gradient_is_ppo_loss_plus_bc_term(env_name, request
         model.policy.zero_grad()
         np.random.seed(3)  # numpy draws in order: the first minibatch's expert pairs are the first batch_size
         if fused:
-            with model._bc_in_ppo_minibatches():
+            with model._bc_in_ppo_minibatches():  # backward inside, as PPO.train does
                 loss = ppo_like_loss(*model.policy.evaluate_actions(obs, actions))
+                loss.backward()
         else:
             index = np.random.randint(0, len(model._expert_obs), size=model.batch_size)
             expert_obs, expert_acts = model._expert_batch(index)
             _, expert_log_prob, _ = model.policy.evaluate_actions(expert_obs, expert_acts)
             loss = ppo_like_loss(*model.policy.evaluate_actions(obs, actions)) \
                 - model.bc_coef * expert_log_prob.mean()
-        loss.backward()
+            loss.backward()
         return [p.grad.clone() for p in model.policy.parameters() if p.grad is not None]
 
     for fused, reference in zip(gradient(True), gradient(False), strict=True):
@@ -311,7 +312,8 @@ def test_set_env_rewires_the_reward_source(cartpole, tmp_path):
     ({"lambda_gate": True}, "lambda_gate must be a positive integer, got True"),
     ({"n_demonstrations": -1}, "n_demonstrations must be a positive integer, got -1"),
     ({"reward": "log"}, "reward must be one of 'soft', 'calibrated', 'raw', got 'log'"),
-    ({"reward_min": 1.0, "reward_max": 0.0}, r"reward_max \(0.0\) must be larger than reward_min \(1.0\)"),
+    ({"reward": "calibrated", "reward_min": 1.0, "reward_max": 0.0},
+     r"reward_max \(0.0\) must be larger than reward_min \(1.0\)"),
 ])
 def test_bad_arguments_are_refused_at_construction(cartpole, kwargs, message):
     demos, flow = cartpole
@@ -344,3 +346,34 @@ def test_fewer_demonstrations_get_a_flow_of_those_demonstrations_only(monkeypatc
     assert everything.training_summary["iterations"] == 2000  # the bundled flow, untouched
     with pytest.raises(SLILInputError, match="a flow of 999 trajectories was asked for"):
         pretrained.load_pretrained("CartPole-v1", n_trajectories=999)
+
+
+def test_real_ppo_train_with_the_gate_open_carries_the_bc_gradient(cartpole):
+    """Through SB3's own PPO.train: the same rollout, seed and steps lower the expert NLL more with the BC term."""
+    demos, flow = cartpole
+    nll = {}
+    for bc_coef in (0.0, 1.0):
+        model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=1, bc_coef=bc_coef,
+                     learning_rate=3e-3, **{**TINY, "n_epochs": 20})
+        model.set_logger(Logger(None, []))
+        model.collect_rollouts(model.env, _NoCallback(model), model.rollout_buffer, model.n_steps)
+        before = model.expert_nll()
+        model.train()
+        nll[bc_coef] = model.expert_nll() - before
+    assert nll[1.0] < 0 < nll[0.0] and nll[1.0] < nll[0.0] - 0.05
+
+
+def test_an_sb3_train_loop_that_skips_the_backward_pass_is_caught(cartpole, monkeypatch):
+    """Were PPO.train to evaluate minibatches without back-propagating them, the BC term would vanish silently."""
+    demos, flow = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=1, **TINY)
+    model.set_logger(Logger(None, []))
+    model.collect_rollouts(model.env, _NoCallback(model), model.rollout_buffer, model.n_steps)
+
+    def evaluate_only(self):
+        for data in self.rollout_buffer.get(self.batch_size):
+            self.policy.evaluate_actions(data.observations, data.actions.long().flatten())
+
+    monkeypatch.setattr(PPO, "train", evaluate_only)
+    with pytest.raises(RuntimeError, match="once and back-propagate it: 1 evaluations .* 0 backward passes"):
+        model.train()

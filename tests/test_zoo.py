@@ -71,7 +71,8 @@ def test_rl_zoo_train_and_enjoy_in_a_subprocess(cartpole_flow, tmp_path):
     logs = tmp_path / "logs"
     train = subprocess.run(
         [sys.executable, "-m", "rl_zoo3.train", "--algo", "slil", "--env", "CartPole-v1", "-n", "256", "-f",
-         str(logs), "--eval-freq", "-1", "-params", f"flow:'{cartpole_flow}'", "n_envs:2", "n_steps:32", "reward:'calibrated'"],
+         str(logs), "--eval-freq", "-1", "-params", f"flow:'{cartpole_flow}'", "n_envs:2", "n_steps:32",
+         "reward:'calibrated'"],
         capture_output=True, text=True, timeout=300)
     assert train.returncode == 0, train.stdout[-2000:] + train.stderr[-2000:]
     assert f"Loading hyperparameters from: {HYPERPARAMS}" in train.stdout

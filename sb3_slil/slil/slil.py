@@ -266,6 +266,11 @@ class SLIL(PPO):
         evaluate = self.policy.evaluate_actions
         bc_grads: Dict[int, th.Tensor] = {}  # d(bc_coef · NLL)/d log π for a joint batch of n + batch_size
         losses: List[th.Tensor] = []
+        calls = {"hooked": 0, "fired": 0, "largest": 0}  # checked after PPO.train: see below
+
+        def add_bc_gradient(grad: th.Tensor, bc_grad: th.Tensor) -> th.Tensor:
+            calls["fired"] += 1
+            return grad + bc_grad
 
         def evaluate_with_bc(obs: th.Tensor, actions: th.Tensor):
             n, k = len(obs), len(losses) % n_minibatches
@@ -275,8 +280,9 @@ class SLIL(PPO):
                 if n not in bc_grads:
                     bc_grads[n] = th.zeros_like(log_prob)
                     bc_grads[n][n:] = -self.bc_coef / self.batch_size
-                bc_grad = bc_grads[n]
-                log_prob.register_hook(lambda grad: grad + bc_grad)
+                log_prob.register_hook(lambda grad, bc_grad=bc_grads[n]: add_bc_gradient(grad, bc_grad))
+                calls["hooked"] += 1
+                calls["largest"] = max(calls["largest"], n)
             losses.append(log_prob[n:].detach().mean())
             return values[:n], log_prob[:n], None if entropy is None else entropy[:n]
 
@@ -285,6 +291,14 @@ class SLIL(PPO):
             yield
         finally:
             del self.policy.evaluate_actions  # the class's method again
+        # The swap relies on PPO.train evaluating each minibatch once and back-propagating what it returns; were
+        # a Stable-Baselines3 release to do otherwise, the BC term would vanish or meet the wrong expert batch.
+        if not 0 < calls["hooked"] <= n_minibatches or calls["fired"] != calls["hooked"] \
+                or calls["largest"] > self.batch_size:
+            raise RuntimeError(
+                f"SLIL's BC term expects PPO.train to evaluate each minibatch (at most {self.batch_size} rows) "
+                f"once and back-propagate it: {calls['hooked']} evaluations of up to {calls['largest']} rows for "
+                f"{n_minibatches} minibatches, {calls['fired']} backward passes through them")
         self.logger.record("train/bc_loss", -self.bc_coef * float(th.stack(losses).mean()) if losses else
                            float("nan"))
 
