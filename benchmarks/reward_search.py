@@ -26,6 +26,7 @@ CSV = RESULTS_DIR / "reward_search.csv"
 VARIANTS = {
     "density_soft": {"bc_coef": 0.0, "reward": "soft"},
     "density_soft_no_absorbing": {"bc_coef": 0.0, "reward": "soft", "absorbing": False},
+    "density_soft_floor3": {"bc_coef": 0.0, "reward": "soft", "reward_min": -3.0},
     "density_calibrated": {"bc_coef": 0.0, "reward": "calibrated"},
     "density_calibrated_floor0": {"bc_coef": 0.0, "reward": "calibrated", "reward_min": 0.0},
     "density_raw": {"bc_coef": 0.0, "reward": "raw"},
