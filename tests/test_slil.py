@@ -200,7 +200,8 @@ def test_save_load_round_trip_keeps_expert_data_out(cartpole, tmp_path):
 def test_demonstrations_for_another_env_are_refused(cartpole, reacher):
     demos, _ = cartpole
     _, reacher_flow = reacher
-    with pytest.raises(SLILInputError, match=r"observations have shape \(4,\), the env's are \(8,\)"):
+    with pytest.raises(SLILInputError, match=r"trajectory 0 field 'obs' has shape \(4,\) per step, but the env's "
+                                             r"observations have shape \(8,\)"):
         SLIL("MlpPolicy", "sb3_slil/Reacher1-v0", demonstrations=demos, flow=reacher_flow, **TINY)
 
 
@@ -377,3 +378,29 @@ def test_an_sb3_train_loop_that_skips_the_backward_pass_is_caught(cartpole, monk
     monkeypatch.setattr(PPO, "train", evaluate_only)
     with pytest.raises(RuntimeError, match="once and back-propagate it: 1 evaluations .* 0 backward passes"):
         model.train()
+
+
+# ------------------------------------------------------------------------------------------- another task's data
+def test_another_task_s_demonstrations_or_flow_are_refused_even_when_the_spaces_match():
+    """Walker2d-v4 and HalfCheetah-v4 share their spaces (17 observations, 6 actions): only the ids tell."""
+    from sb3_slil.experts.demonstrations import bundled_path
+
+    for kwargs, what in (({"demonstrations": "HalfCheetah-v4"}, "demonstrations='HalfCheetah-v4'"),
+                         ({"demonstrations": bundled_path("HalfCheetah-v4")}, "demonstrations .*HalfCheetah"),
+                         ({"flow": "HalfCheetah-v4"}, "flow 'HalfCheetah-v4'")):
+        with pytest.raises(SLILInputError, match=f"{what}.* was made for HalfCheetah-v4, not Walker2d-v4"):
+            SLIL("MlpPolicy", "Walker2d-v4", **kwargs, **TINY)
+    with pytest.warns(UserWarning, match="made for HalfCheetah-v4, not Walker2d-v4"):
+        SLIL("MlpPolicy", "Walker2d-v4", flow="HalfCheetah-v4", allow_other_env=True, **TINY)
+
+
+def test_trajectory_lists_get_the_same_finite_checks_as_files(cartpole):
+    demos, flow = cartpole
+    poisoned = list(demos)
+    obs = poisoned[1].obs.copy()
+    obs[3, 2] = np.nan
+    poisoned[1] = Trajectory(obs=obs, acts=poisoned[1].acts, infos=None, terminal=True)
+    with pytest.raises(SLILInputError, match="demonstrations: trajectory 1 field 'obs'.*(NaN|finite)"):
+        SLIL("MlpPolicy", "CartPole-v1", demonstrations=poisoned, flow=flow, **TINY)
+    with pytest.raises(SLILInputError, match="n_demonstrations=9, but the demonstrations hold 4 trajectories"):
+        SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, n_demonstrations=9, **TINY)

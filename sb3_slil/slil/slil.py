@@ -31,6 +31,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
+from sb3_slil.common.env_ids import check_same_env, env_id_of
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.rewards import DEFAULT_REWARD, check_reward_mode
 from sb3_slil.slil.buffers import DeferredRewardRolloutBuffer
@@ -52,13 +53,6 @@ def _positive_int(value: Any, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise SLILInputError(f"{name} must be a positive integer, got {value!r}")
     return int(value)
-
-
-def _env_id(env: Optional[VecEnv]) -> Optional[str]:
-    if env is None:
-        return None
-    spec = env.get_attr("spec", indices=[0])[0]
-    return spec.id if spec is not None else None
 
 
 class SLIL(PPO):
@@ -86,6 +80,8 @@ class SLIL(PPO):
     :param use_density_reward: ``False`` trains the BC term alone (the ``"bc_only"`` ablation): iterations whose
         gate is open still collect a rollout (so env steps count alike) but train BC on as many expert pairs as
         PPO's minibatches would have carried, and no flow is loaded.
+    :param allow_other_env: accept demonstrations or a flow recorded on another env id than ``env``'s
+        (deliberate transfer between tasks with the same spaces; a warning instead of an error).
     :param ppo_kwargs: everything else is PPO's.
     """
 
@@ -98,7 +94,8 @@ class SLIL(PPO):
                  bc_steps: Optional[int] = None, n_demonstrations: Optional[int] = None,
                  reward: str = DEFAULT_REWARD, reward_min: Optional[float] = None,
                  reward_max: Optional[float] = None, absorbing: Optional[bool] = None,
-                 use_density_reward: bool = True, _init_setup_model: bool = True, **ppo_kwargs):
+                 use_density_reward: bool = True, allow_other_env: bool = False, _init_setup_model: bool = True,
+                 **ppo_kwargs):
         ppo_kwargs.setdefault("rollout_buffer_class", DeferredRewardRolloutBuffer)
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)
         self.lambda_gate = _positive_int(lambda_gate, "lambda_gate")
@@ -113,6 +110,7 @@ class SLIL(PPO):
         self.reward = check_reward_mode(reward)
         self.reward_min, self.reward_max, self.absorbing = reward_min, reward_max, absorbing
         self.use_density_reward = bool(use_density_reward)
+        self.allow_other_env = bool(allow_other_env)
         self.demonstrations, self.flow = demonstrations, flow
         self.slil_iteration = 0
         self._gate_open = False
@@ -127,46 +125,50 @@ class SLIL(PPO):
 
     def _setup_imitation(self, env: VecEnv) -> None:
         """Load and check the demonstrations and the flow, and install the reward wrapper on ``env``."""
-        env_id = _env_id(env)
+        env_id = env_id_of(env)
         demonstrations = self.demonstrations if self.demonstrations is not None else env_id
         flow = self.flow if self.flow is not None else env_id
         if demonstrations is None or (flow is None and self.use_density_reward):
             raise SLILInputError("SLIL needs demonstrations= and flow= for an env without a registered id")
-        self._expert_obs, self._expert_acts = self._load_demonstrations(demonstrations)
+        self._expert_obs, self._expert_acts = self._load_demonstrations(demonstrations, env_id)
         self.reward_wrapper = None
         if self.use_density_reward:
             self._install_reward(env, flow)
+            flow_env = self.reward_wrapper.reward_fn.flow.env_id
+            check_same_env(flow_env, env_id, f"flow {flow!r}" if isinstance(flow, (str, Path)) else "the flow",
+                           self.allow_other_env)
         if isinstance(self.rollout_buffer, DeferredRewardRolloutBuffer):
             # wired wherever the wrapper is (re)installed: after load() or set_env() too, never a stale source
             self.rollout_buffer.reward_source = None if self.reward_wrapper is None else \
                 self.reward_wrapper.score_pending
 
-    def _load_demonstrations(self, demonstrations):
-        from sb3_slil.experts.demonstrations import load_demonstrations, read_demonstrations
+    def _load_demonstrations(self, demonstrations, env_id: Optional[str]):
+        """Expert (obs, acts) arrays, checked the same way however they arrive (file, env id or list)."""
+        from sb3_slil.experts.demonstrations import (
+            load_demonstrations,
+            read_demonstrations,
+            validate_trajectories,
+        )
 
+        where = "demonstrations"
         if isinstance(demonstrations, (str, Path)):
+            where = f"demonstrations {demonstrations}"
             if isinstance(demonstrations, Path) or str(demonstrations).endswith(".npz"):
-                trajectories = read_demonstrations(demonstrations)
+                trajectories = read_demonstrations(demonstrations, env_id, self.allow_other_env)
             else:
                 trajectories = load_demonstrations(str(demonstrations))
+                check_same_env(str(demonstrations), env_id, f"demonstrations={demonstrations!r}",
+                               self.allow_other_env)
         else:
             trajectories = list(demonstrations)
+        trajectories = validate_trajectories(trajectories, where, self.observation_space, self.action_space)
         if self.n_demonstrations is not None:
+            if self.n_demonstrations > len(trajectories):
+                raise SLILInputError(f"n_demonstrations={self.n_demonstrations}, but the {where} hold "
+                                     f"{len(trajectories)} trajectories")
             trajectories = trajectories[: self.n_demonstrations]
-        if not trajectories:
-            raise SLILInputError("demonstrations: no trajectories")
         obs = np.concatenate([t.obs[:-1] for t in trajectories]).astype(np.float32)
         acts = np.concatenate([t.acts for t in trajectories])
-        if obs.shape[1:] != self.observation_space.shape:
-            raise SLILInputError(f"demonstrations: observations have shape {obs.shape[1:]}, the env's are "
-                                 f"{self.observation_space.shape}")
-        if isinstance(self.action_space, spaces.Discrete):
-            if acts.ndim != 1 or not np.issubdtype(acts.dtype, np.integer) or acts.min() < 0 \
-                    or acts.max() >= self.action_space.n:
-                raise SLILInputError(f"demonstrations: actions do not fit the env's {self.action_space}")
-        elif acts.shape[1:] != self.action_space.shape:
-            raise SLILInputError(f"demonstrations: actions have shape {acts.shape[1:]}, the env's are "
-                                 f"{self.action_space.shape}")
         return obs, acts
 
     def _install_reward(self, env: VecEnv, flow) -> None:
