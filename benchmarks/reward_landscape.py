@@ -4,9 +4,11 @@ For each task, the bundled expert is rolled out with Gaussian noise of growing s
 the states a learner near the expert visits — and every state reached is scored by the flow under each reward
 mode.  Reported per noise level: the median fingertip distance (Reacher) or episode length (locomotion), the
 median reward, the median calibrated log-density u (0 at the expert's 5% quantile, 1 at its median), and the
-Spearman rank correlation between the density reward and the env's own reward of the same steps.  A reward that
-is to pull a learner back to the expert should be high where the task's reward is high; a correlation near 0
-means the learner gets no direction from it.
+Spearman rank correlation between the density reward and the task's progress at the same steps: minus the
+fingertip's distance to the nearest target (Reacher), the forward velocity (locomotion).  The env's reward
+itself would mislead here: its control cost grows with the injected noise.  A reward that is to pull a learner
+back to the expert should be high where the task progresses; a correlation near 0 means the learner gets no
+direction from it.
 
     python benchmarks/reward_landscape.py [--env ID ...] [--episodes 20] [--noise 0 0.05 0.1 0.3 1]
 """
@@ -47,9 +49,9 @@ def measure(env_id: str, noise: float, episodes: int) -> dict:
                                            deterministic=True)
             action = np.clip(action[0] + noise * rng.normal(size=action[0].shape), env.action_space.low,
                              env.action_space.high)
-            obs, reward, terminated, truncated, _ = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(action)
             states.append(obs)
-            env_rewards.append(reward)
+            env_rewards.append(info["reward_dist"] if "reward_dist" in info else info["x_velocity"])
             length, done = length + 1, terminated or truncated
             if targets is not None:
                 distances.append(float(np.min(np.linalg.norm(np.asarray(targets) - obs[-2:], axis=1))))
@@ -75,7 +77,7 @@ def measure(env_id: str, noise: float, episodes: int) -> dict:
 def report() -> None:
     rows = read_rows(CSV)
     lines = ["| task | action noise | mean episode length | median distance (cm) | median u | u, 5% | "
-             "Spearman with the env's reward: soft / calibrated / raw | share at the floor: soft / calibrated |",
+             "Spearman with the task's progress: soft / calibrated / raw | share at the floor: soft / calibrated |",
              "|---|---:|---:|---:|---:|---:|---|---|"]
     for r in rows:
         lines.append(f"| {r['env_id']} | {r['noise']} | {r['mean_length']} | {r.get('median_distance_cm') or '—'} "
@@ -84,7 +86,8 @@ def report() -> None:
     lines += ["", "The bundled expert with N(0, noise²) added to each action (actions lie in [-1, 1]); every "
               "state reached is scored by the bundled flow. u = (log P_E(s) − q_low) / (q_median − q_low) in the "
               "expert's own quantiles. Spearman: rank correlation, over all steps, of the density reward with the "
-              "env's reward of the same step. Raw rows: `benchmarks/results/reward_landscape.csv`."]
+              "task's progress at the same step (Reacher: minus the distance to the nearest target; locomotion: "
+              "forward velocity). Raw rows: `benchmarks/results/reward_landscape.csv`."]
     write_section("reward_landscape", "Density reward against the task's reward near the expert "
                   "(density-reward issue)", lines)
 
