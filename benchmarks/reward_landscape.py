@@ -77,7 +77,8 @@ def measure(env_id: str, noise: float, episodes: int) -> dict:
 def report() -> None:
     rows = read_rows(CSV)
     lines = ["| task | action noise | mean episode length | median distance (cm) | median u | u, 5% | "
-             "Spearman with the task's progress: soft / calibrated / raw | share at the floor: soft / calibrated |",
+             "Spearman with the task's progress: soft / calibrated / raw | "
+             "share at the floor: soft / calibrated |",
              "|---|---:|---:|---:|---:|---:|---|---|"]
     for r in rows:
         lines.append(f"| {r['env_id']} | {r['noise']} | {r['mean_length']} | {r.get('median_distance_cm') or '—'} "
