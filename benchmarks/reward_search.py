@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -45,7 +46,7 @@ def eval_seed(seed: int) -> int:
 
 
 def run(env_id: str, variant: str, seed: int, timesteps: int, eval_every: int, n_eval: int,
-        n_demonstrations) -> None:
+        n_demonstrations, flow=None) -> None:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -57,7 +58,7 @@ def run(env_id: str, variant: str, seed: int, timesteps: int, eval_every: int, n
     venv = make_vec_env(env_id, n_envs=config.n_envs, seed=seed)
     if config.normalize_kwargs is not None:
         venv = VecNormalize(venv, **config.normalize_kwargs)
-    model = SLIL(config.policy, venv, seed=seed, device="cpu", n_demonstrations=n_demonstrations,
+    model = SLIL(config.policy, venv, seed=seed, device="cpu", n_demonstrations=n_demonstrations, flow=flow,
                  **{**config.algo_kwargs, **VARIANTS[variant]})
     started = time.perf_counter()
     while model.num_timesteps < timesteps:
@@ -67,7 +68,8 @@ def run(env_id: str, variant: str, seed: int, timesteps: int, eval_every: int, n
                                   model.get_vec_normalize_env())
         extra = {key: (round(value, 4) if isinstance(value, float) else " ".join(map(str, value)))
                  for key, value in result.items() if key in ("final_distance", "near_target", "mode_frequencies")}
-        row = {"env_id": env_id, "variant": variant, "seed": seed, "n_demonstrations": n_demonstrations or "all",
+        row = {"env_id": env_id, "variant": variant, "flow": Path(flow).name if flow else "default", "seed": seed,
+               "n_demonstrations": n_demonstrations or "all",
                "env_steps": model.num_timesteps, "mean_return": round(result["mean_return"], 2),
                "scaled_return": round(result["scaled_return"], 4), **extra,
                "mean_length": result["mean_length"], "eval_episodes": result["episodes"],
@@ -81,20 +83,26 @@ def report() -> None:
     rows = read_rows(CSV)
     final = {}
     for row in rows:
-        key = (row["env_id"], row["variant"], row["n_demonstrations"], row["package"], row["seed"])
+        key = (row["env_id"], row["variant"] + (f" ({row['flow']})" if row.get("flow") not in (None, "", "default")
+                                                else ""), row["n_demonstrations"], row["package"], row["seed"])
         if key not in final or int(row["env_steps"]) > int(final[key]["env_steps"]):
             final[key] = row
     groups = {}
     for (env_id, variant, n_demos, package, _), row in final.items():
         groups.setdefault((env_id, variant, n_demos, package), []).append(row)
-    lines = ["| task | variant | demos | package | seeds | env steps | scaled return (final, 40 unseen-seed "
-             "episodes; mean ± std over seeds) | mean episode length |", "|---|---|---:|---|---:|---:|---:|---:|"]
+    lines = ["| task | variant | demos | package | seeds | env steps | scaled return (last evaluation; mean ± std "
+             "over seeds) | mean episode length | Reacher: final distance (cm) / within 5 cm / modes |",
+             "|---|---|---:|---|---:|---:|---:|---:|---|"]
     for (env_id, variant, n_demos, package), group in sorted(groups.items()):
         scaled = [float(r["scaled_return"]) for r in group]
         lengths = [float(r["mean_length"]) for r in group]
         steps = min(int(r["env_steps"]) for r in group)
+        reacher = ""
+        if group[0].get("final_distance"):
+            reacher = (f"{100 * np.mean([float(r['final_distance']) for r in group]):.1f} / "
+                       f"{np.mean([float(r['near_target']) for r in group]):.2f} / {group[0]['mode_frequencies']}")
         lines.append(f"| {env_id} | {variant} | {n_demos} | {package} | {len(group)} | {steps:,} | "
-                     f"{np.mean(scaled):.2f} ± {np.std(scaled):.2f} | {np.mean(lengths):.0f} |")
+                     f"{np.mean(scaled):.2f} ± {np.std(scaled):.2f} | {np.mean(lengths):.0f} | {reacher} |")
     lines += ["", "Variants (SLIL keyword arguments on top of `hyperparams/slil.yml`): " + "; ".join(
         f"`{name}` = `{kwargs}`" for name, kwargs in VARIANTS.items()) + ". Evaluation: deterministic policy, "
         "the env's true reward, env seeds from 10,000 + 100·seed (training seeds are below 100). Raw rows, "
@@ -112,6 +120,7 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=50_000)
     parser.add_argument("--eval-episodes", type=int, default=20, help="per evaluation point (twice at the end)")
     parser.add_argument("--n-demonstrations", type=int, default=None)
+    parser.add_argument("--flow", default=None, help="a flow zip instead of the task's pretrained flow")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--report-only", action="store_true")
     parser.add_argument("--import-log", default=None, help="add the rows a killed run of this script printed")
@@ -125,8 +134,10 @@ def main() -> None:
                 if line.startswith("{'env_id'"):
                     append_row(CSV, ast.literal_eval(line))
     elif not args.report_only:
+        flow_name = Path(args.flow).name if args.flow else "default"
         done = {(r["env_id"], r["variant"], int(r["seed"]), r["n_demonstrations"], r["package"])
-                for r in read_rows(CSV) if int(r["env_steps"]) >= args.timesteps}
+                for r in read_rows(CSV) if int(r["env_steps"]) >= args.timesteps
+                and (r.get("flow") or "default") == flow_name}
         for env_id in args.env or ["Walker2d-v4"]:
             for variant in args.variant or ["density_soft"]:
                 for seed in args.seed or [0]:
@@ -134,7 +145,7 @@ def main() -> None:
                     if key in done:
                         continue
                     run(env_id, variant, seed, args.timesteps, args.eval_every, args.eval_episodes,
-                        args.n_demonstrations)
+                        args.n_demonstrations, args.flow)
     report()
 
 
