@@ -23,8 +23,9 @@ EVAL_EVERY, N_EVAL, BC_EPOCHS = 50_000, 10, 50
 
 
 def grid() -> List[Cell]:
-    return [Cell.make("first_result", task, method, None, seed, TIMESTEPS if method == "slil" else 0)
-            for task in TASKS for seed in SEEDS for method in ("bc", "slil")]
+    # bc_only (SLIL's own BC term alone, same budget) shows what of SLIL's lead over BC its density reward earns
+    return [Cell.make("first_result", task, method, None, seed, 0 if method == "bc" else TIMESTEPS)
+            for task in TASKS for seed in SEEDS for method in ("bc", "slil", "bc_only")]
 
 
 def run(cell: Cell, workdir: Path) -> List[Dict]:
@@ -84,13 +85,15 @@ def train_bc_cell(cell: Cell, n_eval: int, epochs: int) -> Dict:
             "eval_seeds": f"{seeds[0]}-{seeds[-1]}"}
 
 
+ALGO_LABELS = {"slil": "SLIL", "bc_only": "SLIL's BC term only", "bc": "BC"}
+
+
 def _normalized(rows: List[Dict[str, str]]) -> List[Dict[str, str]]:
     """Old rows (``env_id``, ``algo``) and runner rows (``task``, ``method``) in one shape."""
     out = []
     for r in rows:
         if r.get("cell_id"):
-            out.append({**r, "env_id": r["task"], "algo": {"slil": "SLIL", "bc": "BC"}.get(r["method"],
-                                                                                           r["method"])})
+            out.append({**r, "env_id": r["task"], "algo": ALGO_LABELS.get(r["method"], r["method"])})
         else:
             out.append(dict(r))
     return out
@@ -121,23 +124,23 @@ def report(rows: List[Dict[str, str]], results_dir: Path, tail_evals: int = 5) -
         # SLIL's runs apart by the package version that made them, named by the first commit it ran at; BC's
         # (independent of SLIL's code) apart only by whether the runner made them (other evaluation seeds)
         groups = []
-        for algo in ("SLIL", "BC"):
+        for algo in ALGO_LABELS.values():
             by_key: dict = {}
             for r in rows:
                 if r["env_id"] == env_id and r["algo"] == algo:
-                    key = r.get("package") if algo == "SLIL" else bool(r.get("cell_id"))
+                    key = r.get("package") if algo != "BC" else bool(r.get("cell_id"))
                     by_key.setdefault(key, []).append(r)
             for key, subset in by_key.items():
                 if len(by_key) == 1:
                     label = algo
-                elif algo == "SLIL":
-                    label = f"SLIL @{subset[0]['code']}" + (" (this package)" if key == code_version()["package"]
+                elif algo != "BC":
+                    label = f"{algo} @{subset[0]['code']}" + (" (this package)" if key == code_version()["package"]
                                                             else "")
                 else:
                     label = "BC" if key else "BC (before the runner)"
                 groups.append((algo, label, subset))
         for color, (algo, label, subset) in enumerate(groups):
-            if algo == "SLIL":
+            if algo != "BC":
                 steps = sorted({int(r["env_steps"]) for r in subset})
                 curves = np.array([[np.mean([float(r["scaled_return"]) for r in subset
                                              if int(r["env_steps"]) == s and int(r["seed"]) == seed] or [np.nan])
@@ -170,8 +173,9 @@ def report(rows: List[Dict[str, str]], results_dir: Path, tail_evals: int = 5) -
               "redraws this section from them); rows made earlier by `python benchmarks/first_result.py` (before "
               "the runner; evaluated on env seeds 100 + seed) are kept and shown. Scaled return: expert 1, "
               "uniform random 0 (bundled expert statistics). SLIL: `hyperparams/slil.yml`, 25 bundled "
-              "demonstrations, pretrained flow; BC: `imitation` BC, same network, 70/30 split, best validation "
-              "epoch. Raw rows: "
+              "demonstrations, pretrained flow; SLIL's BC term only: the same learner without the density reward "
+              "(`bc_only`, same budget and expert samples per iteration); BC: `imitation` BC, same network, "
+              "70/30 split, best validation epoch. Raw rows: "
               "`benchmarks/results/first_result.csv`; its `code` column is the commit each row was made with and "
               "`package` the git tree of sb3_slil/ then (runs are keyed by it: another package version starts its "
               "runs afresh): " + ", ".join(f"`{package}` ({n} rows)" for package, n in Counter(
