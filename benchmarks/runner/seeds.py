@@ -1,4 +1,4 @@
-"""The one seed rule of the runner: training and evaluation env seeds live in disjoint blocks (DESIGN §7).
+"""The one seed rule of the runner: training and evaluation env seeds live in disjoint blocks.
 
 A cell with seed ``s`` (``0 <= s < MAX_SEED``) trains on env seeds in ``[s * BLOCK, (s + 1) * BLOCK)`` and is
 evaluated on env seeds in ``[EVAL_OFFSET + s * BLOCK, EVAL_OFFSET + (s + 1) * BLOCK)``.  Every training seed is

@@ -1,4 +1,4 @@
-"""Read RL-Zoo hyperparameter files without ``eval`` (DESIGN §5: RL-Zoo evals ``policy_kwargs`` strings).
+"""Read RL-Zoo hyperparameter files without ``eval`` (RL-Zoo itself ``eval``s ``policy_kwargs`` strings).
 
 YAML is read with ``yaml.safe_load``; a ``policy_kwargs`` string is parsed as a Python expression and only
 literals, ``dict(...)`` calls and ``nn.<Module>`` / ``th.nn.<Module>`` names are accepted.

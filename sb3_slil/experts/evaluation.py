@@ -49,8 +49,9 @@ def play(policy, env_id: str, n_episodes: int, seed: int, deterministic: bool = 
         "mean_length": float(np.mean(lengths)), "seed": seed,
     }
     if task.multimodal:
-        counts = np.bincount(np.asarray(final_modes)[np.asarray(final_modes) >= 0], minlength=len(task.modes))
-        result["mode_frequencies"] = (counts / max(counts.sum(), 1)).round(4).tolist()
+        from sb3_slil.metrics import mode_frequencies
+
+        result["mode_frequencies"] = mode_frequencies(final_modes, len(task.modes)).round(4).tolist()
     return result
 
 
@@ -100,7 +101,7 @@ NEAR_TARGET = 0.05
 
 
 def evaluate_learner(policy, env_id: str, n_episodes: int, seed: int, normalizer=None) -> Dict[str, Any]:
-    """The one evaluation of a learner (DESIGN §7): deterministic actions, the env's true reward, fresh episodes.
+    """The one evaluation of a learner: deterministic actions, the env's true reward, fresh episodes.
 
     Episode ``e`` starts from ``env.reset(seed=seed + e)``, so the caller chooses env seeds that no training run
     used (the sweep runner asserts that).  The reward is ``gym.make(env_id)``'s own, mode-agnostic one.

@@ -11,7 +11,7 @@ from typing import Dict, List
 from runner.cells import Cell
 from runner.experiments import Experiment
 
-#: tiny settings (DESIGN §6: net_arch=[16], n_steps=64)
+#: tiny settings, as the unit tests use (net_arch=[16], n_steps=64)
 TINY = {"n_steps": 64, "batch_size": 64, "n_epochs": 2, "n_envs": 2, "policy_kwargs": {"net_arch": [16]}}
 EVAL_EVERY, N_EVAL = 256, 3
 
