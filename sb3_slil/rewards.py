@@ -16,7 +16,7 @@ by ``DCNF.calibrate``): a typical expert state has u ≈ 1, the expert's rarest 
   the floor −1: no gradient there, and ending the episode is the best it can do (measured on Walker2d-v4 with
   the BC term off: the policy learned to fall within 6 steps).
 - ``"soft"`` (the default) — u above the expert's 5% quantile, log-compressed below it, and the floor made the
-  value of termination, in units of the floor f = reward_min (−10 by default)::
+  value of termination, in units of the floor f = reward_min (−3 by default)::
 
       g(u) = min(u, reward_max)               for u ≥ 0
       g(u) = −log(1 − u)                      for u < 0       (same value and slope at 0: smooth)
@@ -25,7 +25,7 @@ by ``DCNF.calibrate``): a typical expert state has u ≈ 1, the expert's rarest 
   *Gradient off the manifold.*  log P_E(s) keeps falling smoothly away from the expert's states (Walker2d-v4:
   about −25 nats where a random policy starts, −40 to −340 as it falls, against q_low = −9 and q_median = 12),
   so the log-compression keeps a falling walker's states apart (u = −0.8 → g = −0.6, u = −16 → g = −2.8) where
-  the hard clip put them all at −1; the floor is only reached at u ≈ −22,000 (states the flow has never seen).
+  the hard clip put them all at −1; the floor f = −3 is reached at u = 1 − e³ ≈ −19.
   *Termination never pays.*  Treat a terminal transition as entering an absorbing state that pays the floor
   reward f forever (DAC, Kostrikov et al. 2019).  An episode ending at step T then returns
   Σ_{t<T} γ^t r_t + γ^T f / (1 − γ) = Σ_{t<T} γ^t (r_t − f) + f / (1 − γ): the same, up to the constant
@@ -37,10 +37,16 @@ by ``DCNF.calibrate``): a typical expert state has u ≈ 1, the expert's rarest 
   *Scale.*  Dividing by |f| changes no preference but keeps rewards near 1 per step: SB3's PPO clips the norm of
   the joint policy-and-value gradient, so values in the thousands would shrink the policy's (and the BC
   term's) share of every step.
+  *Floor.*  Staying alive anywhere above the floor pays, so |f| sets how much mere survival is worth against
+  looking like the expert: with f = −3 a walker standing still at its start pose (u ≈ −0.8) earns 0.81 per
+  step, the expert's typical state (u = 1) 1.33; with f = −10, 0.94 against 1.10.
 
 What was tried and measured, and why ``"soft"`` won, is in ``benchmarks/results/RESULTS.md`` (density-reward
-section); in short: with the BC term off on Walker2d-v4, the hard floor (``"calibrated"``, and the same with
-``reward_min=0``) gave policies that fall within 6-31 steps, the soft floor with the absorbing shift does not.
+section; ``benchmarks/reward_search.py``).  With the BC term off on Walker2d-v4 (seed 0): the hard floor
+(``"calibrated"``, and the same with ``reward_min=0``) gave policies that fall within 6-31 steps; the soft
+floor at f = −10 without the 1/|f| scale kept episodes short (105 steps at 50k env steps, 432 at 150k); scaled,
+it stood still for full 1000-step episodes from 50k steps on but walked little (scaled return 0.22 → 0.26 at
+450k); f = −3 walks (0.32 at 100k, 0.37 at 150k).
 """
 
 from __future__ import annotations
@@ -58,7 +64,7 @@ FlowLike = Union["DCNF", str, Path]  # noqa: F821  (a DCNF, a flow zip, or an en
 
 #: reward mode -> (default reward_min, default reward_max, absorbing shift by default)
 REWARD_MODES: Dict[str, Tuple[float, Optional[float], bool]] = {
-    "soft": (-10.0, 3.0, True),
+    "soft": (-3.0, 3.0, True),
     "calibrated": (-1.0, 3.0, False),
     "raw": (-1e4, None, False),
 }
@@ -90,7 +96,7 @@ class DensityReward:
 
     :param flow: a ``DCNF``, a flow zip path, or an env id (its pretrained flow).
     :param mode: ``"soft"`` (default), ``"calibrated"`` or ``"raw"``.
-    :param reward_min: the floor (``None``: the mode's default, −10 / −1 / −10⁴).
+    :param reward_min: the floor (``None``: the mode's default, −3 / −1 / −10⁴).
     :param reward_max: the cap (``None``: the mode's default, 3 / 3 / none).
     :param absorbing: pay ``r − reward_min`` so that termination is worth the floor forever (``None``: the
         mode's default, on for ``"soft"`` only).

@@ -46,12 +46,12 @@ def _random_states(n=400, seed=1):
 def test_soft_reward_is_calibrated_on_the_manifold_and_graded_off_it(flow):
     reward = DensityReward(flow, "soft")
     low, median = flow.calibration["log_prob_low"], flow.calibration["log_prob_median"]
-    u = np.array([1.0, 0.0, -0.5, -10.0, -1e3, -1e6])  # calibrated units: expert median, 5% quantile, off
+    u = np.array([1.0, 0.0, -0.5, -3.0, -15.0, -1e3])  # calibrated units: expert median, 5% quantile, off
     r = reward.transform(np.concatenate([low + u * (median - low), [-np.inf, np.nan]]))
-    np.testing.assert_allclose(r[:2], [1.1, 1.0], rtol=1e-5)  # u = 1 and u = 0: (g(u) + 10) / 10
-    np.testing.assert_allclose(r[2:5], (10.0 - np.log1p(-u[2:5])) / 10, rtol=1e-5)
-    assert r[1] > r[2] > r[3] > r[4] > 0  # no plateau: farther off pays less, over three orders of magnitude
-    np.testing.assert_array_equal(r[5:], [0.0, 0.0, 0.0])  # u < -e^10, -inf and NaN: the floor, never NaN
+    np.testing.assert_allclose(r[:2], [4 / 3, 1.0], rtol=1e-5)  # u = 1 and u = 0: (g(u) + 3) / 3
+    np.testing.assert_allclose(r[2:5], (3.0 - np.log1p(-u[2:5])) / 3, rtol=1e-5)
+    assert r[1] > r[2] > r[3] > r[4] > 0  # no plateau: farther off pays less, down to u = 1 - e^3 ≈ -19
+    np.testing.assert_array_equal(r[5:], [0.0, 0.0, 0.0])  # u = -1000, -inf and NaN: the floor, never NaN
     assert reward.floor == 0.0
 
 
@@ -72,7 +72,7 @@ def test_each_mode_pays_expert_states_more_than_random_ones(flow, mode):
     expert, random = reward(_controller_states(300, seed=5)), reward(_random_states(300, seed=6))
     assert np.isfinite(expert).all() and np.isfinite(random).all()
     assert expert.min() >= reward.floor and random.min() >= reward.floor
-    top = {"soft": 1.3, "calibrated": 3.0, "raw": np.inf}[mode]  # soft: (3 + 10) / 10
+    top = {"soft": 2.0, "calibrated": 3.0, "raw": np.inf}[mode]  # soft: (3 + 3) / 3
     assert max(expert.max(), random.max()) <= top + 1e-6
     assert np.median(expert) > np.median(random)
     if mode == "soft":

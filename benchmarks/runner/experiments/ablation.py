@@ -39,12 +39,17 @@ TAIL = 3
 
 def grid() -> List[Cell]:
     cells = []
-    priority = [(4, ("slil", "bc_only")), (4, ("density_only", "slil_raw")), (25, METHODS)]
-    for n_demos, methods in priority:
+    # the goals first: SLIL against its BC term at 4 demonstrations, then the 25-demonstration Walker2d
+    # runs of the density reward alone and of SLIL; the rest of the grid after
+    priority = [(4, tuple(TASKS), ("slil", "bc_only")), (25, ("Walker2d-v4",), ("density_only", "slil")),
+                (4, tuple(TASKS), ("density_only", "slil_raw")), (25, tuple(TASKS), METHODS)]
+    for n_demos, tasks, methods in priority:
         for seed in SEEDS:
-            for task, steps in TASKS.items():
+            for task in tasks:
                 for method in methods:
-                    cells.append(Cell.make("ablation", task, method, n_demos, seed, steps))
+                    cell = Cell.make("ablation", task, method, n_demos, seed, TASKS[task])
+                    if cell not in cells:
+                        cells.append(cell)
     return cells
 
 
