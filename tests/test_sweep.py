@@ -212,3 +212,15 @@ def test_first_result_report_keeps_the_rows_from_before_the_runner(tmp_path):
     from runner.store import ResultStore
 
     assert ResultStore(tmp_path, "first_result").done_ids(None) == set()  # old rows are kept, never "done"
+
+
+def test_every_ablation_name_is_a_runner_method():
+    """The ablation experiment names its learners by sb3_slil.slil.ABLATIONS; the runner must resolve each."""
+    from runner.train import method_kwargs
+
+    from sb3_slil.slil import ABLATIONS
+
+    for name, kwargs in ABLATIONS.items():
+        assert method_kwargs(name) == kwargs
+    with pytest.raises(ValueError, match="unknown SLIL-family method 'bc'; known: bc_only, density_only, slil"):
+        method_kwargs("bc")

@@ -19,11 +19,8 @@ CURVE = "curve.json"
 
 def method_kwargs(method: str) -> Dict[str, Any]:
     """SLIL kwargs of a method of the SLIL family (``sb3_slil.slil.ABLATIONS``; ``slil`` is SLIL as it is)."""
-    import sb3_slil.slil as slil_module
+    from sb3_slil.slil import ABLATIONS as ablations
 
-    ablations = getattr(slil_module, "ABLATIONS", None)  # looked up late: the table may land after this runner
-    if ablations is None:
-        ablations = {"slil": {}}
     if method not in ablations:
         raise ValueError(f"unknown SLIL-family method {method!r}; known: {', '.join(sorted(ablations))}")
     return dict(ablations[method])

@@ -1,4 +1,4 @@
 from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_slil.slil.slil import SLIL
+from sb3_slil.slil.slil import ABLATIONS, SLIL
 
-__all__ = ["SLIL", "MlpPolicy", "CnnPolicy", "MultiInputPolicy"]
+__all__ = ["SLIL", "ABLATIONS", "MlpPolicy", "CnnPolicy", "MultiInputPolicy"]
