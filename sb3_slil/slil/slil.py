@@ -33,6 +33,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from sb3_slil.common.env_ids import check_same_env, env_id_of
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.safe_zip import load_model, save_model
 from sb3_slil.rewards import DEFAULT_REWARD, check_reward_mode
 from sb3_slil.slil.buffers import DeferredRewardRolloutBuffer
 from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
@@ -204,6 +205,30 @@ class SLIL(PPO):
     def set_env(self, env, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
         self._setup_imitation(self.env)
+
+    def save(self, path, exclude: Optional[Sequence[str]] = None, include: Optional[Sequence[str]] = None) -> None:
+        """SB3's zip plus a plain-JSON description of the model (:mod:`sb3_slil.common.safe_zip`), written in one
+        atomic replace, so that ``SLIL.load(path, safe=True)`` can rebuild it without unpickling anything."""
+        save_model(self, path, exclude, include, save=super().save)
+
+    @classmethod
+    def load(cls, path, env=None, device="auto", custom_objects=None, print_system_info: bool = False,
+             force_reset: bool = True, safe: bool = False, **kwargs) -> "SLIL":
+        """SB3's ``load``; with ``safe=True``, rebuilt from the zip's plain-JSON description and weights alone.
+
+        SB3's ``data`` member is unpickled by the default load, so a tampered zip runs code; ``safe=True`` never
+        reads it (:func:`sb3_slil.common.safe_zip.load_model`) and refuses, with one line, a zip saved without a
+        description (by SB3 itself or an older sb3_slil).
+
+        :param safe: load without unpickling (``custom_objects`` and ``print_system_info`` do not apply then).
+        :param kwargs: as SB3's ``load`` (e.g. ``demonstrations=``, ``flow=``).
+        """
+        if safe:
+            if custom_objects:
+                raise SLILInputError("custom_objects replace unpickled entries; a safe load unpickles none")
+            return load_model(cls, path, env=env, device=device, force_reset=force_reset, **kwargs)
+        return super().load(path, env=env, device=device, custom_objects=custom_objects,
+                            print_system_info=print_system_info, force_reset=force_reset, **kwargs)
 
     def _excluded_save_params(self) -> List[str]:
         # expert data and the flow stay out of the zip; SLIL.load(path, env, demonstrations=..., flow=...)

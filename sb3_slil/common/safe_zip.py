@@ -1,0 +1,465 @@
+"""Load Stable-Baselines3 zips without unpickling anything: a plain-JSON description beside SB3's own members.
+
+SB3's ``data`` member is JSON whose spaces, schedules, classes and buffers are cloudpickled, so ``load`` runs
+whatever code a tampered zip carries.  SB3's format cannot change, so :func:`save_model` adds one member,
+:data:`SAFE_MEMBER`, describing what a model needs in plain JSON:
+
+- ``observation_space`` / ``action_space``: ``Box`` (dtype, shape, bounds element by element; infinities as the
+  strings ``"inf"`` / ``"-inf"``) or ``Discrete`` (n, start);
+- ``policy_class``: one of :func:`policy_classes` (SLIL's, PPO's and TRPO's ``MlpPolicy``);
+- ``policy_kwargs``: JSON values, plus classes named from a short allow-list per key (``activation_fn``,
+  ``optimizer_class``, ``features_extractor_class``) in ``policy_kwargs_classes``;
+- ``attributes``: the algorithm's plain hyperparameters and counters (numbers, strings, bools, None and lists or
+  dicts of them) — SLIL's own among them; a constant schedule is written as its value, any other schedule makes
+  the model undescribable; ``attribute_classes``: an allow-listed rollout buffer class;
+- ``state_dicts`` / ``torch_variables``: which ``.pth`` members hold the weights.
+
+:func:`load_model` rebuilds the model from that description alone (``data`` is never read) and takes the weights
+from SB3's ``.pth`` members with ``torch.load(weights_only=True)``, which admits tensors and plain containers
+only.  A model that plain JSON cannot describe (a linear schedule, an action-noise object, a custom policy) still
+saves as SB3 would, with a description that says why it cannot be loaded safely; a zip without the member (saved
+by SB3 itself, or before sb3_slil wrote one) is refused.  Runtime state of an unfinished rollout (last
+observations, episode-info buffers) is not described: a safe load starts from a reset env, as SB3's own ``load``
+does when given an env.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import pickle
+import warnings
+import zipfile
+from pathlib import Path
+from typing import Any, Dict, Iterable, List, Optional, Type, Union
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+
+from sb3_slil.common.atomic import atomic_path
+from sb3_slil.common.errors import SLILInputError
+
+SAFE_MEMBER = "sb3_slil_safe.json"
+FORMAT = "sb3_slil.safe_zip"
+FORMAT_VERSION = 1
+#: a description is a few kB; anything much larger is not one of ours
+MAX_DESCRIPTION_BYTES = 1 << 20
+#: Box bounds are listed element by element: MlpPolicy spaces are small, and this bounds what a file can allocate
+MAX_SPACE_ELEMENTS = 1 << 16
+BOX_DTYPES = ("float16", "float32", "float64", "uint8", "int8", "int16", "int32", "int64")
+#: state of an unfinished rollout, restarted by a reset env (SB3's load drops ``_last_obs`` too when given an env)
+RUNTIME_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer")
+#: recomputed from other attributes by ``_setup_model`` (``lr_schedule`` from ``learning_rate``)
+DERIVED = ("lr_schedule",)
+#: described in their own fields, never among the plain attributes
+OWN_FIELDS = ("policy_class", "policy_kwargs", "observation_space", "action_space")
+
+PathOrFile = Union[str, Path, io.BufferedIOBase]
+
+
+class Undescribable(SLILInputError):
+    """A model setting that plain JSON cannot describe (the zip is then saved without a safe description)."""
+
+
+# ----------------------------------------------------------------------------------------------- allow-lists
+def _qualname(cls: type) -> str:
+    return f"{cls.__module__}.{cls.__qualname__}"
+
+
+def policy_classes() -> Dict[str, type]:
+    """The policies a safe load may build: SLIL's, PPO's and TRPO's ``MlpPolicy`` (by qualified class name)."""
+    from sb3_contrib import TRPO
+    from stable_baselines3 import PPO
+
+    from sb3_slil.slil.policies import MlpPolicy
+
+    aliases = (MlpPolicy, PPO.policy_aliases["MlpPolicy"], TRPO.policy_aliases["MlpPolicy"])
+    return {_qualname(c): c for c in aliases}
+
+
+def _policy_kwarg_classes() -> Dict[str, Dict[str, type]]:
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    nn = th.nn
+    activations = (nn.Tanh, nn.ReLU, nn.LeakyReLU, nn.ELU, nn.SELU, nn.GELU, nn.SiLU, nn.Sigmoid, nn.Softplus,
+                   nn.Identity)
+    optimizers = (th.optim.Adam, th.optim.AdamW, th.optim.RMSprop, th.optim.SGD)
+    return {"activation_fn": {_qualname(c): c for c in activations},
+            "optimizer_class": {_qualname(c): c for c in optimizers},
+            "features_extractor_class": {_qualname(FlattenExtractor): FlattenExtractor}}
+
+
+def _attribute_classes() -> Dict[str, Dict[str, type]]:
+    from stable_baselines3.common.buffers import RolloutBuffer
+
+    from sb3_slil.slil.buffers import DeferredRewardRolloutBuffer
+
+    return {"rollout_buffer_class": {_qualname(c): c for c in (RolloutBuffer, DeferredRewardRolloutBuffer)}}
+
+
+# ---------------------------------------------------------------------------------------------- plain values
+def _plain(value: Any, where: str) -> Any:
+    """``value`` as strict JSON (numpy scalars become Python ones), or :class:`Undescribable`."""
+    if isinstance(value, np.generic) and value.shape == ():
+        value = value.item()
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise Undescribable(f"{where} is {value} (JSON has no infinities)")
+        return value
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, dict):
+        if not all(isinstance(k, str) for k in value):
+            raise Undescribable(f"{where} has keys that are not strings")
+        return {k: _plain(v, f"{where}.{k}") for k, v in value.items()}
+    raise Undescribable(f"{where} is a {type(value).__name__} ({value!r:.60})")
+
+
+def _constant_schedule(value: Any) -> Optional[float]:
+    """The value of a constant SB3 schedule, None for anything else."""
+    from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule
+
+    if isinstance(value, FloatSchedule):
+        value = value.value_schedule
+    if isinstance(value, ConstantSchedule):
+        return float(value.val)
+    return None
+
+
+# --------------------------------------------------------------------------------------------------- spaces
+def _bounds(array: np.ndarray) -> List[Any]:
+    flat = array.ravel().tolist()
+    if array.dtype.kind != "f":
+        return flat
+    return [v if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")) for v in flat]
+
+
+def describe_space(space: spaces.Space, where: str = "space") -> Dict[str, Any]:
+    """A ``Box`` or ``Discrete`` space as plain JSON (exact: floats round-trip through their shortest repr)."""
+    if isinstance(space, spaces.Discrete):
+        return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
+    if isinstance(space, spaces.Box):
+        if space.dtype.name not in BOX_DTYPES:
+            raise Undescribable(f"{where} has dtype {space.dtype}")
+        return {"type": "Box", "dtype": space.dtype.name, "shape": list(space.shape), "low": _bounds(space.low),
+                "high": _bounds(space.high)}
+    raise Undescribable(f"{where} is a {type(space).__name__} (only Box and Discrete are described)")
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, str) and value in ("inf", "-inf", "nan"):
+        return float(value)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SLILInputError(f"{where}: {value!r:.40} is not a number")
+    return value
+
+
+def build_space(description: Any, where: str) -> spaces.Space:
+    """The space a :func:`describe_space` dict names, checked field by field before anything is allocated."""
+    if not isinstance(description, dict):
+        raise SLILInputError(f"{where} is not an object")
+    kind = description.get("type")
+    if kind == "Discrete":
+        n, start = description.get("n"), description.get("start", 0)
+        if not all(isinstance(v, int) and not isinstance(v, bool) for v in (n, start)) or n < 1:
+            raise SLILInputError(f"{where}: Discrete needs an integer n >= 1 and an integer start")
+        return spaces.Discrete(n, start=start)
+    if kind != "Box":
+        raise SLILInputError(f"{where}: type {kind!r} is not Box or Discrete")
+    dtype, shape = description.get("dtype"), description.get("shape")
+    if dtype not in BOX_DTYPES:
+        raise SLILInputError(f"{where}: dtype {dtype!r} is not one of {', '.join(BOX_DTYPES)}")
+    if not isinstance(shape, list) or not shape or not all(isinstance(d, int) and not isinstance(d, bool)
+                                                           and d >= 1 for d in shape):
+        raise SLILInputError(f"{where}: shape {shape!r:.40} is not a list of positive integers")
+    size = math.prod(shape)
+    if size > MAX_SPACE_ELEMENTS:
+        raise SLILInputError(f"{where}: shape {shape} has {size} elements (at most {MAX_SPACE_ELEMENTS})")
+    bounds = []
+    for name in ("low", "high"):
+        values = description.get(name)
+        if not isinstance(values, list) or len(values) != size:
+            raise SLILInputError(f"{where}: {name} must list {size} numbers")
+        numbers = [_number(v, f"{where}.{name}") for v in values]
+        bounds.append(np.asarray(numbers, dtype=np.float64 if dtype.startswith("float") else np.int64)
+                      .astype(dtype).reshape(shape))
+    return spaces.Box(low=bounds[0], high=bounds[1], shape=tuple(shape), dtype=np.dtype(dtype))
+
+
+# ----------------------------------------------------------------------------------------------- describing
+def saved_attributes(model, exclude: Optional[Iterable[str]] = None,
+                     include: Optional[Iterable[str]] = None) -> Dict[str, Any]:
+    """The attributes SB3's ``save`` puts in ``data`` (the same exclusions, in the same order)."""
+    data = model.__dict__.copy()
+    excluded = set(exclude or ()).union(model._excluded_save_params())
+    if include is not None:
+        excluded = excluded.difference(include)
+    state_dicts, torch_variables = model._get_torch_save_params()
+    excluded.update(name.split(".")[0] for name in [*state_dicts, *torch_variables])
+    for name in excluded:
+        data.pop(name, None)
+    return data
+
+
+def describe_model(model, exclude: Optional[Iterable[str]] = None,
+                   include: Optional[Iterable[str]] = None) -> Dict[str, Any]:
+    """The plain-JSON description of ``model`` that :func:`load_model` rebuilds it from.
+
+    :raises Undescribable: for a setting plain JSON cannot describe (the message names it).
+    """
+    data = saved_attributes(model, exclude, include)
+    policy_name = _qualname(model.policy_class)
+    if policy_name not in policy_classes():
+        raise Undescribable(f"policy {policy_name} is not one of {', '.join(sorted(policy_classes()))}")
+    kwargs, kwarg_classes, allowed = {}, {}, _policy_kwarg_classes()
+    for key, value in dict(data.get("policy_kwargs") or {}).items():
+        if key == "device":
+            continue  # SB3's load drops it too: the loading call says where the model runs
+        if isinstance(value, type):
+            name = _qualname(value)
+            if name not in allowed.get(key, {}):
+                raise Undescribable(f"policy_kwargs[{key!r}] is {name}, not an allow-listed class")
+            kwarg_classes[key] = name
+        else:
+            kwargs[key] = _plain(value, f"policy_kwargs[{key!r}]")
+    attributes, attribute_classes, class_lists = {}, {}, _attribute_classes()
+    for name, value in data.items():
+        if name in OWN_FIELDS or name in RUNTIME_STATE or name in DERIVED:
+            continue
+        if isinstance(value, type):
+            qualified = _qualname(value)
+            if qualified not in class_lists.get(name, {}):
+                raise Undescribable(f"attribute {name} is {qualified}, not an allow-listed class")
+            attribute_classes[name] = qualified
+            continue
+        if callable(value):
+            constant = _constant_schedule(value)
+            if constant is None:
+                raise Undescribable(f"attribute {name} is a schedule that is not constant ({value!r:.60})")
+            attributes[name] = constant  # _setup_model wraps it into the same constant schedule again
+            continue
+        attributes[name] = _plain(value, f"attribute {name}")
+    state_dicts, torch_variables = model._get_torch_save_params()
+    import stable_baselines3
+
+    return {
+        "format": FORMAT, "version": FORMAT_VERSION, "describable": True,
+        "algorithm": type(model).__name__, "stable_baselines3": stable_baselines3.__version__,
+        "policy_class": policy_name, "policy_kwargs": kwargs, "policy_kwargs_classes": kwarg_classes,
+        "observation_space": describe_space(model.observation_space, "observation_space"),
+        "action_space": describe_space(model.action_space, "action_space"),
+        "attributes": attributes, "attribute_classes": attribute_classes,
+        "state_dicts": list(state_dicts), "torch_variables": list(torch_variables),
+    }
+
+
+def _undescribable(model, reason: str) -> Dict[str, Any]:
+    return {"format": FORMAT, "version": FORMAT_VERSION, "describable": False,
+            "algorithm": type(model).__name__, "reason": reason}
+
+
+def with_description(zip_bytes: bytes, description: Dict[str, Any]) -> bytes:
+    """An SB3 zip with :data:`SAFE_MEMBER` set to ``description``; every other member is copied byte for byte."""
+    out = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(zip_bytes)) as source, zipfile.ZipFile(out, "w") as target:
+        for info in source.infolist():
+            if info.filename != SAFE_MEMBER:
+                target.writestr(info, source.read(info.filename))
+        # a fixed timestamp: describing the same model twice gives the same bytes
+        info = zipfile.ZipInfo(SAFE_MEMBER, date_time=(1980, 1, 1, 0, 0, 0))
+        info.compress_type = zipfile.ZIP_DEFLATED
+        target.writestr(info, json.dumps(description, indent=1, allow_nan=False) + "\n")
+    return out.getvalue()
+
+
+def save_model(model, path: PathOrFile, exclude: Optional[Iterable[str]] = None,
+               include: Optional[Iterable[str]] = None, save=None) -> None:
+    """Save ``model`` as SB3 does, plus its plain-JSON description, in one atomic replace of ``path``.
+
+    :param path: as SB3's ``save`` (a path without suffix gets ``.zip``; a writable file object too).
+    :param save: the SB3 ``save`` to call (``save(file, exclude=..., include=...)``); default ``model.save``.
+        A subclass that overrides ``save`` with this function passes its parent's.
+    """
+    buffer = io.BytesIO()
+    (save or model.save)(buffer, exclude=exclude, include=include)
+    try:
+        description = describe_model(model, exclude, include)
+    except Undescribable as exc:
+        warnings.warn(f"saving {type(model).__name__} without a safe description, so it cannot be loaded with "
+                      f"safe=True: {exc}", stacklevel=3)
+        description = _undescribable(model, str(exc))
+    payload = with_description(buffer.getvalue(), description)
+    if isinstance(path, io.IOBase):
+        path.write(payload)
+        return
+    target = Path(path)
+    if target.suffix == "":
+        target = Path(f"{target}.zip")  # SB3's own rule for a path without suffix
+    with atomic_path(target) as tmp:
+        tmp.write_bytes(payload)
+
+
+# -------------------------------------------------------------------------------------------------- loading
+def _zip_name(path: PathOrFile) -> PathOrFile:
+    if isinstance(path, (str, Path)):
+        path = Path(path)
+        if not path.exists() and path.suffix == "" and Path(f"{path}.zip").exists():
+            return Path(f"{path}.zip")  # SB3's load tries the .zip name too
+    return path
+
+
+def read_description(path: PathOrFile) -> Dict[str, Any]:
+    """The checked header of ``path``'s :data:`SAFE_MEMBER` (the rest is checked as the model is built)."""
+    path = _zip_name(path)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            if SAFE_MEMBER not in archive.namelist():
+                raise SLILInputError(
+                    f"{path}: no {SAFE_MEMBER} member, so it cannot be loaded without unpickling (saved by "
+                    f"Stable-Baselines3 itself or by an older sb3_slil); load it the unsafe way only if you trust "
+                    f"where it came from")
+            if archive.getinfo(SAFE_MEMBER).file_size > MAX_DESCRIPTION_BYTES:
+                raise SLILInputError(f"{path}: {SAFE_MEMBER} is larger than {MAX_DESCRIPTION_BYTES} bytes")
+            text = archive.read(SAFE_MEMBER)
+    except zipfile.BadZipFile:
+        raise SLILInputError(f"{path}: not a zip file") from None
+    try:
+        description = json.loads(text)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SLILInputError(f"{path}: {SAFE_MEMBER} is not JSON ({exc})") from None
+    if not isinstance(description, dict) or description.get("format") != FORMAT:
+        raise SLILInputError(f"{path}: {SAFE_MEMBER} is not an sb3_slil description")
+    if description.get("version") != FORMAT_VERSION:
+        raise SLILInputError(f"{path}: {SAFE_MEMBER} has format version {description.get('version')!r}, this "
+                             f"sb3_slil reads version {FORMAT_VERSION}")
+    if description.get("describable") is not True:
+        raise SLILInputError(f"{path}: saved with settings that plain JSON cannot describe, so it cannot be "
+                             f"loaded safely ({description.get('reason')!s:.200})")
+    return description
+
+
+def _field(description: Dict[str, Any], name: str, kind: type, path) -> Any:
+    value = description.get(name)
+    if not isinstance(value, kind):
+        raise SLILInputError(f"{path}: {SAFE_MEMBER} field {name!r} is not a {kind.__name__}")
+    return value
+
+
+def _classes(description: Dict[str, Any], name: str, allowed: Dict[str, Dict[str, type]], path) -> Dict[str, type]:
+    out = {}
+    for key, qualified in _field(description, name, dict, path).items():
+        if qualified not in allowed.get(key, {}):
+            raise SLILInputError(f"{path}: {name}[{key!r}] = {qualified!r:.80} is not an allow-listed class")
+        out[key] = allowed[key][qualified]
+    return out
+
+
+def _read_tensors(path, names: List[str], device) -> Dict[str, Any]:
+    """``name -> torch.load(name.pth, weights_only=True)``: tensors and plain containers only, no code."""
+    out = {}
+    with zipfile.ZipFile(path) as archive:
+        members = set(archive.namelist())
+        for name in names:
+            member = f"{name}.pth"
+            if member not in members:
+                raise SLILInputError(f"{path}: member {member} is missing")
+            try:
+                out[name] = th.load(io.BytesIO(archive.read(member)), map_location=device, weights_only=True)
+            except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError) as exc:
+                first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                raise SLILInputError(f"{path}: {member} is not a plain tensor file ({first:.200})") from None
+    return out
+
+
+def load_model(cls: Type, path: PathOrFile, env=None, device: Union[th.device, str] = "auto",
+               force_reset: bool = True, **kwargs):
+    """Rebuild a ``cls`` model from ``path``'s plain-JSON description and weights, unpickling nothing.
+
+    The steps are those of SB3's ``BaseAlgorithm.load``, with the description in place of ``data``.
+
+    :param cls: the algorithm class (``SLIL``, ``PPO``, sb3-contrib's ``TRPO``); it must be the one saved.
+    :param path: the zip (a path; without suffix, ``.zip`` is tried too; or a readable binary file object).
+    :param env: as SB3's ``load``: checked against the described spaces; None for prediction only.
+    :param device: where the model runs.
+    :param force_reset: as SB3's ``load``.
+    :param kwargs: attributes to set on the model before it is set up (as SB3's ``load``), e.g. SLIL's
+        ``demonstrations=`` and ``flow=``.
+    :raises SLILInputError: one line naming the file and what is wrong with it.
+    """
+    from stable_baselines3.common.save_util import recursive_setattr
+    from stable_baselines3.common.utils import check_for_correct_spaces, get_device
+
+    path = _zip_name(path)
+    if isinstance(path, io.IOBase):
+        path = io.BytesIO(path.read())  # read twice below (description, then weights)
+    description = read_description(path)
+    algorithm = description.get("algorithm")
+    if algorithm != cls.__name__:
+        raise SLILInputError(f"{path}: holds a {algorithm!s:.40} model, not {cls.__name__}")
+    policy_name = _field(description, "policy_class", str, path)
+    if policy_name not in policy_classes():
+        raise SLILInputError(f"{path}: policy {policy_name!r:.80} is not one of "
+                             f"{', '.join(sorted(policy_classes()))}")
+    policy_kwargs = dict(_field(description, "policy_kwargs", dict, path))
+    policy_kwargs.update(_classes(description, "policy_kwargs_classes", _policy_kwarg_classes(), path))
+    if "policy_kwargs" in kwargs and kwargs["policy_kwargs"] != policy_kwargs:
+        raise SLILInputError(f"{path}: policy_kwargs={kwargs['policy_kwargs']} differ from the saved "
+                             f"{policy_kwargs}")
+    data: Dict[str, Any] = dict(_field(description, "attributes", dict, path))
+    data.update(_classes(description, "attribute_classes", _attribute_classes(), path))
+    data["policy_kwargs"] = policy_kwargs
+    data["observation_space"] = build_space(description.get("observation_space"), f"{path}: observation_space")
+    data["action_space"] = build_space(description.get("action_space"), f"{path}: action_space")
+    state_dicts = _field(description, "state_dicts", list, path)
+    torch_variables = _field(description, "torch_variables", list, path)
+    if not all(isinstance(name, str) for name in [*state_dicts, *torch_variables]):
+        raise SLILInputError(f"{path}: state_dicts and torch_variables must list names")
+
+    if env is not None:
+        env = cls._wrap_env(env, data.get("verbose", 0))
+        check_for_correct_spaces(env, data["observation_space"], data["action_space"])
+        data["n_envs"] = env.num_envs
+    model = cls(policy=policy_classes()[policy_name], env=env, device=device, _init_setup_model=False)
+    # Only attributes the class itself sets up may come from the file: a file cannot add names of its own (or
+    # replace the env, the policy, the device, or the rollout state a reset env restarts).
+    settable = (set(model.__dict__) | {"n_envs", "observation_space", "action_space"}) \
+        - set(model._excluded_save_params()) - set(RUNTIME_STATE) - set(DERIVED) - {"policy_class"}
+    foreign = sorted(set(data) - settable)
+    if foreign:
+        raise SLILInputError(f"{path}: {SAFE_MEMBER} sets attributes {cls.__name__} does not have: "
+                             f"{', '.join(foreign)[:200]}")
+    if env is not None and force_reset:
+        data["_last_obs"] = None  # as SB3's load: the env is reset before training
+    model.__dict__.update(data)
+    model.__dict__.update(kwargs)
+    try:
+        model._setup_model()
+    except (TypeError, ValueError, AssertionError) as exc:
+        if isinstance(exc, SLILInputError):
+            raise
+        raise SLILInputError(f"{path}: the described model cannot be built ({exc!s:.200})") from None
+    expected_dicts, expected_vars = model._get_torch_save_params()
+    if sorted(state_dicts) != sorted(expected_dicts) or not set(torch_variables) <= set(expected_vars):
+        raise SLILInputError(f"{path}: weights {state_dicts} / {torch_variables} are not the ones "
+                             f"{cls.__name__} has ({expected_dicts} / {expected_vars})")
+    device = get_device(device)
+    params = _read_tensors(path, state_dicts, device)
+    try:
+        model.set_parameters(params, exact_match=True, device=device)
+    except (RuntimeError, ValueError, KeyError) as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise SLILInputError(f"{path}: the weights do not fit the described policy ({first:.200})") from None
+    if torch_variables:
+        variables = _read_tensors(path, ["pytorch_variables"], device)["pytorch_variables"]
+        if not isinstance(variables, dict) or not all(isinstance(variables.get(n), th.Tensor)
+                                                      for n in torch_variables):
+            raise SLILInputError(f"{path}: pytorch_variables.pth lacks the tensors {torch_variables}")
+        for name in torch_variables:
+            recursive_setattr(model, f"{name}.data", variables[name].data)
+    if model.use_sde:
+        model.policy.reset_noise()
+    return model
