@@ -37,48 +37,16 @@ def run(cell: Cell, workdir: Path) -> List[Dict]:
 
 
 def train_bc_cell(cell: Cell, n_eval: int, epochs: int) -> Dict:
-    """``imitation`` BC with a 70/30 split, keeping the best validation epoch; one evaluation row."""
-    import gymnasium as gym
-    import numpy as np
-    import torch
-    from imitation.algorithms import bc
-    from imitation.data import rollout, types
-    from stable_baselines3.common.policies import ActorCriticPolicy
-
+    """The library's BC (``make_learner("bc")``: ``imitation`` BC, 70/30 split, best validation epoch); one
+    evaluation row."""
     from runner.seeds import evaluation_env_seeds
-    from sb3_slil.experts import load_demonstrations
+    from sb3_slil.baselines import make_learner
     from sb3_slil.experts.evaluation import evaluate_learner
 
-    rng = np.random.default_rng(cell.seed)
-    trajectories = load_demonstrations(cell.task)[: cell.n_demonstrations]
-    transitions = rollout.flatten_trajectories(trajectories)
-    order = rng.permutation(len(transitions))
-    cut = int(0.7 * len(order))
-
-    def subset(index):  # imitation's Transitions index by int or slice only
-        return types.Transitions(obs=transitions.obs[index], acts=transitions.acts[index],
-                                 infos=transitions.infos[index], next_obs=transitions.next_obs[index],
-                                 dones=transitions.dones[index])
-
-    train, val = subset(order[:cut]), subset(order[cut:])
-    env = gym.make(cell.task)
-    torch.manual_seed(cell.seed)
-    policy = ActorCriticPolicy(env.observation_space, env.action_space, lambda _: 3e-4)  # SLIL's default network
-    trainer = bc.BC(observation_space=env.observation_space, action_space=env.action_space, rng=rng,
-                    policy=policy, demonstrations=train, batch_size=64)
-    best = {"loss": np.inf, "state": None}
-    obs_val, acts_val = torch.as_tensor(val.obs, dtype=torch.float32), torch.as_tensor(val.acts)
-
-    def on_epoch_end():
-        with torch.no_grad():
-            loss = trainer.loss_calculator(trainer.policy, obs_val, acts_val).loss.item()
-        if loss < best["loss"]:
-            best.update(loss=loss, state={k: v.clone() for k, v in trainer.policy.state_dict().items()})
-
-    trainer.train(n_epochs=epochs, on_epoch_end=on_epoch_end, progress_bar=False, log_interval=10**9)
-    trainer.policy.load_state_dict(best["state"])
+    learner = make_learner("bc", cell.task, n_demonstrations=cell.n_demonstrations, seed=cell.seed, device="cpu",
+                           n_epochs=epochs).learn(0)
     seeds = evaluation_env_seeds(cell.seed, n_eval)
-    result = evaluate_learner(trainer.policy, cell.task, n_eval, seeds[0])
+    result = evaluate_learner(learner, cell.task, n_eval, seeds[0])
     return {"env_steps": 0, "mean_return": round(result["mean_return"], 6),
             "scaled_return": round(result["scaled_return"], 6), "mean_length": result["mean_length"],
             "std_return": round(result["std_return"], 6), "eval_episodes": n_eval,

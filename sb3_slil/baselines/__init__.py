@@ -1,0 +1,68 @@
+"""The paper's baselines behind one interface, so that an experiment swaps the method by name.
+
+``make_learner(method, env, ...)`` returns an object with ``learn(total_timesteps, callback=None,
+progress_bar=False)``, SB3's ``predict(obs, state=None, episode_start=None, deterministic=False)``,
+``get_vec_normalize_env()``, ``save(path)`` and a matching ``load`` (``load_learner(method, path)``), logging
+through SB3's logger.  The methods that are PPO with something added (SLIL, the KDE-density SLIL, DRIL) are SB3
+algorithm classes; BC and GAIL are ``imitation``'s, wrapped.  One module a method:
+
+- ``slil`` — :class:`sb3_slil.SLIL` itself;
+- ``bc`` — :mod:`sb3_slil.baselines.bc` (``imitation`` BC with the paper's 70/30 protocol);
+- ``gail`` — :mod:`sb3_slil.baselines.gail` (``imitation`` GAIL, SB3 PPO generator);
+- ``kde`` — :mod:`sb3_slil.baselines.kde` (SLIL with ``imitation``'s KDE state density for the DCNF);
+- ``dril`` — :mod:`sb3_slil.baselines.dril` (Brantley et al. 2019).
+
+PWIL and GPRIL are not built yet; asking for them names what is.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from pathlib import Path
+from typing import Any, Optional, Union
+
+from sb3_slil.common.errors import SLILInputError
+
+#: method name -> module whose ``build(env, demonstrations, n_demonstrations, seed, device, **hyperparams)``
+#: makes its learner and whose ``LEARNER`` class loads it again
+METHODS = {
+    "slil": "sb3_slil.baselines.slil",
+    "bc": "sb3_slil.baselines.bc",
+    "gail": "sb3_slil.baselines.gail",
+    "kde": "sb3_slil.baselines.kde",
+    "dril": "sb3_slil.baselines.dril",
+}
+
+
+def _module(method: Any):
+    if not isinstance(method, str) or method not in METHODS:
+        raise SLILInputError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    return import_module(METHODS[method])
+
+
+def make_learner(method: str, env, demonstrations=None, n_demonstrations: Optional[int] = None, seed: int = 0,
+                 device: Union[str, Any] = "auto", **hyperparams):
+    """A learner of ``method`` on ``env`` from expert demonstrations.
+
+    :param method: one of :data:`METHODS`.
+    :param env: an env id (the learner builds its VecEnv as the task's ``slil.yml`` entry says: ``n_envs``,
+        VecNormalize) or a VecEnv.
+    :param demonstrations: expert trajectories (an ``imitation`` ``Trajectory`` list), a demonstration ``.npz``
+        or an env id; default: the env's bundled ones.  Checked against the env's spaces and env id.
+    :param n_demonstrations: use only the first N trajectories.
+    :param seed: seeds the learner (weights, sampling, the env it builds).
+    :param device: SB3's device argument.
+    :param hyperparams: the method's own arguments (see its module); PPO-based methods start from the task's
+        ``slil.yml`` PPO settings, which these override.
+    :raises SLILInputError: an unknown method (naming the known ones), demonstrations of another env.
+    """
+    return _module(method).build(env, demonstrations=demonstrations, n_demonstrations=n_demonstrations,
+                                 seed=seed, device=device, **hyperparams)
+
+
+def load_learner(method: str, path: Union[str, Path], env=None, device: Union[str, Any] = "auto", **kwargs):
+    """Load what ``make_learner(method, ...).save(path)`` wrote (``LEARNER.load(path, env, device, ...)``)."""
+    return _module(method).LEARNER.load(path, env=env, device=device, **kwargs)
+
+
+__all__ = ["METHODS", "make_learner", "load_learner"]

@@ -1,0 +1,194 @@
+"""What every baseline needs before its own algorithm starts: the env, the demonstrations and the task's PPO
+settings, read and checked the same way for every method, so a comparison differs only in the method.
+"""
+
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
+
+from sb3_slil.common.env_ids import check_same_env, env_id_of
+from sb3_slil.common.errors import SLILInputError
+
+DemonstrationsLike = Union[None, str, Path, Sequence]
+
+
+def positive_int(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise SLILInputError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def positive_float(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not 0 < value < float("inf"):
+        raise SLILInputError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def slil_only_keys() -> List[str]:
+    """SLIL's constructor arguments that PPO does not take (a PPO-based baseline drops them from slil.yml)."""
+    from stable_baselines3 import PPO
+
+    from sb3_slil.slil import SLIL
+
+    ppo = set(inspect.signature(PPO.__init__).parameters)
+    return sorted(set(inspect.signature(SLIL.__init__).parameters) - ppo - {"ppo_kwargs"})
+
+
+def task_config(env_id: Optional[str]):
+    """The task's entry in slil.yml (the PPO settings every PPO-based method shares), or None for an env that
+    has none (a custom env: the algorithm's own defaults then apply)."""
+    from sb3_slil.common.zoo_config import slil_config
+
+    if env_id is None:
+        return None
+    try:
+        return slil_config(env_id)
+    except SLILInputError:
+        return None
+
+
+def ppo_settings(env_id: Optional[str], hyperparams: Dict[str, Any],
+                 keep_slil_keys: bool = False) -> Tuple[Dict[str, Any], int, Any]:
+    """(algorithm kwargs, n_envs, VecNormalize kwargs or None) for a PPO-based method on ``env_id``: the task's
+    slil.yml entry (without SLIL's own keys unless ``keep_slil_keys``), then ``hyperparams`` (``n_envs`` and
+    ``normalize`` among them) on top."""
+    from sb3_slil.common.zoo_config import vecnormalize_kwargs
+
+    config = task_config(env_id)
+    dropped = set() if keep_slil_keys else set(slil_only_keys())
+    kwargs = {k: v for k, v in (config.algo_kwargs if config else {}).items() if k not in dropped}
+    kwargs.update(hyperparams)
+    n_envs = positive_int(kwargs.pop("n_envs", config.n_envs if config else 1), "n_envs")
+    normalize = config.normalize_kwargs if config else None
+    if "normalize" in kwargs:
+        normalize = vecnormalize_kwargs(kwargs.pop("normalize"), "normalize")
+    if normalize is not None and "gamma" in kwargs:
+        normalize = {**normalize, "gamma": kwargs["gamma"]}  # as RL-Zoo: VecNormalize discounts like the algorithm
+    return kwargs, n_envs, normalize
+
+
+def make_env(env: Union[str, VecEnv], n_envs: int, normalize: Optional[Dict[str, Any]], seed: int) -> VecEnv:
+    """A VecEnv from an env id (``n_envs`` copies seeded from ``seed``, VecNormalize on top as RL-Zoo puts it), or
+    the caller's own VecEnv unchanged."""
+    if isinstance(env, VecEnv):
+        return env
+    if not isinstance(env, str):
+        raise SLILInputError(f"env must be an env id or a VecEnv, got {type(env).__name__}")
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env(env, n_envs=n_envs, seed=seed)
+    return VecNormalize(venv, **normalize) if normalize is not None else venv
+
+
+def find_normalize(venv: VecEnv) -> Tuple[Optional[VecNormalize], VecEnv]:
+    """(the innermost VecNormalize of the stack or None, what it wraps or the whole stack): a wrapper that must see
+    raw states goes beneath it."""
+    holder: Optional[VecNormalize] = None
+    inner: VecEnv = venv
+    while isinstance(inner, VecEnvWrapper):
+        if isinstance(inner, VecNormalize):
+            holder = inner
+        inner = inner.venv
+    return holder, (holder.venv if holder is not None else venv)
+
+
+def install_beneath_normalize(venv: VecEnv, make_wrapper: Callable[[VecEnv], VecEnv]) -> Tuple[VecEnv, VecEnv]:
+    """Put ``make_wrapper(raw)`` beneath the stack's VecNormalize (on top when there is none), as RL-Zoo applies
+    VecNormalize after the env wrappers; returns (the stack's top, the new wrapper)."""
+    holder, inner = find_normalize(venv)
+    wrapper = make_wrapper(inner)
+    if holder is None:
+        return wrapper, wrapper
+    holder.venv = wrapper
+    return venv, wrapper
+
+
+def load_demonstrations(demonstrations: DemonstrationsLike, env_id: Optional[str], observation_space,
+                        action_space, n_demonstrations: Optional[int] = None,
+                        allow_other_env: bool = False) -> List:
+    """Expert trajectories from a list, a demonstration ``.npz`` or an env id (default: ``env_id``'s bundled
+    ones), checked against the env's spaces and, where they record one, its id.
+
+    :raises SLILInputError: one line naming the source and the shape or env id at fault.
+    """
+    from sb3_slil.experts.demonstrations import load_demonstrations as bundled
+    from sb3_slil.experts.demonstrations import read_demonstrations, validate_trajectories
+
+    if demonstrations is None:
+        if env_id is None:
+            raise SLILInputError("demonstrations= is needed for an env without a registered id")
+        demonstrations = env_id
+    where = "demonstrations"
+    if isinstance(demonstrations, (str, Path)):
+        where = f"demonstrations {demonstrations}"
+        if isinstance(demonstrations, Path) or str(demonstrations).endswith(".npz"):
+            trajectories = read_demonstrations(demonstrations, env_id, allow_other_env)
+        else:
+            check_same_env(str(demonstrations), env_id, f"demonstrations={demonstrations!r}", allow_other_env)
+            trajectories = bundled(str(demonstrations))
+    else:
+        trajectories = list(demonstrations)
+    trajectories = validate_trajectories(trajectories, where, observation_space, action_space)
+    if n_demonstrations is not None:
+        n = positive_int(n_demonstrations, "n_demonstrations")
+        if n > len(trajectories):
+            raise SLILInputError(f"n_demonstrations={n}, but the {where} hold {len(trajectories)} trajectories")
+        trajectories = trajectories[:n]
+    return trajectories
+
+
+def imitation_logger(tensorboard_log: Optional[Union[str, Path]], verbose: int, name: str):
+    """``imitation``'s logger (an SB3 ``Logger`` that also averages over sub-steps): TensorBoard under
+    ``tensorboard_log/name`` when given, stdout when ``verbose``; a temporary folder otherwise, because GAIL's
+    per-round averaging writes beneath the logger's folder."""
+    from imitation.util import logger as imit_logger
+
+    formats = (["stdout"] if verbose else []) + (["tensorboard"] if tensorboard_log is not None else [])
+    folder = None if tensorboard_log is None else Path(tensorboard_log) / name
+    return imit_logger.configure(folder, formats)
+
+
+def save_learner(path: Union[str, Path], data: Dict[str, Any], params: Dict[str, Any]) -> None:
+    """Write a learner in SB3's zip format (``data`` as SB3 serializes it, ``params`` as state dicts), atomically:
+    a killed save leaves the old file, never a truncated one."""
+    from stable_baselines3.common.save_util import save_to_zip_file
+
+    from sb3_slil.common.atomic import atomic_path
+
+    path = Path(path)
+    if path.suffix == "":
+        path = path.with_suffix(".zip")  # as SB3's save does
+    with atomic_path(path, suffix=".zip") as tmp:
+        save_to_zip_file(tmp, data=data, params=params)
+
+
+def read_learner(path: Union[str, Path], device) -> Tuple[Dict[str, Any], Dict[str, Any]]:
+    """(data, params) of a zip written by :func:`save_learner`."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    path = Path(path)
+    if not path.exists() and path.with_suffix(".zip").exists():
+        path = path.with_suffix(".zip")
+    if not path.is_file():
+        raise SLILInputError(f"{path}: no such learner file")
+    data, params, _ = load_from_zip_file(path, device=device)
+    if data is None or "method" not in data:
+        raise SLILInputError(f"{path}: not a sb3_slil baseline learner (no 'method' in its data)")
+    return data, params
+
+
+def expert_pairs(trajectories: Sequence) -> Tuple[np.ndarray, np.ndarray]:
+    """All (state, action) pairs of the trajectories: obs (float32) and acts."""
+    obs = np.concatenate([t.obs[:-1] for t in trajectories]).astype(np.float32)
+    acts = np.concatenate([t.acts for t in trajectories])
+    return obs, acts
+
+
+__all__ = ["env_id_of", "expert_pairs", "find_normalize", "imitation_logger", "install_beneath_normalize",
+           "load_demonstrations", "make_env", "positive_float", "positive_int", "ppo_settings", "read_learner",
+           "save_learner", "slil_only_keys", "task_config"]

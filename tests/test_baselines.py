@@ -1,0 +1,85 @@
+"""sb3_slil.baselines: every method on one interface (build, learn, save, load, predict), and each method's own
+property.  Tiny settings throughout: each learner trains a few hundred env steps (or a few BC epochs)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from sb3_slil.baselines import METHODS, load_learner, make_learner
+from sb3_slil.common.errors import SLILInputError
+from sb3_slil.experts import load_demonstrations
+
+PPO_TINY = dict(n_envs=1, n_steps=64, batch_size=64, n_epochs=2, policy_kwargs={"net_arch": [16]})
+TINY = {
+    "slil": PPO_TINY,
+    "bc": dict(n_epochs=2, policy_kwargs={"net_arch": [16]}),
+}
+TASKS = ("CartPole-v1", "sb3_slil/Reacher1-v0")
+
+
+def _observations(env_id, n=16):
+    space = gym.make(env_id).observation_space
+    space.seed(0)
+    return np.stack([space.sample() for _ in range(n)]).astype(np.float32)
+
+
+def _round_trip(method, env_id, tmp_path, steps=128, **extra):
+    learner = make_learner(method, env_id, n_demonstrations=2, seed=0, device="cpu", **TINY[method], **extra)
+    assert learner.learn(steps) is learner
+    path = tmp_path / f"{method}.zip"
+    learner.save(path)
+    loaded = load_learner(method, path, device="cpu")
+    obs = _observations(env_id)
+    expected, _ = learner.predict(obs, deterministic=True)
+    got, _ = loaded.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(expected, got)  # bitwise
+    return learner, loaded
+
+
+def test_unknown_method_lists_the_known_ones():
+    with pytest.raises(SLILInputError, match="unknown method 'gial'; known: " + ", ".join(METHODS)) as info:
+        make_learner("gial", "CartPole-v1")
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("method", ["bc", "slil"])
+def test_demonstrations_of_another_env_are_refused(method):
+    reacher = load_demonstrations("sb3_slil/Reacher1-v0", n=1)
+    with pytest.raises(SLILInputError, match=r"shape \(8,\).*\(4,\)"):
+        make_learner(method, "CartPole-v1", demonstrations=reacher, device="cpu", **TINY[method])
+    # same spaces, another task: refused by its env id
+    with pytest.raises(SLILInputError, match="made for sb3_slil/Reacher2-v0, not sb3_slil/Reacher1-v0"):
+        make_learner(method, "sb3_slil/Reacher1-v0", demonstrations="sb3_slil/Reacher2-v0", device="cpu",
+                     **TINY[method])
+
+
+# ------------------------------------------------------------------------------------------------- slil
+@pytest.mark.parametrize("env_id", TASKS)
+def test_slil_round_trip(env_id, tmp_path):
+    from sb3_slil import SLIL
+
+    learner, loaded = _round_trip("slil", env_id, tmp_path)
+    assert isinstance(learner, SLIL) and isinstance(loaded, SLIL) and learner.num_timesteps > 0
+
+
+def test_slil_takes_the_task_s_slil_yml_entry():
+    learner = make_learner("slil", "sb3_slil/Reacher1-v0", n_demonstrations=2, device="cpu",
+                           **{**PPO_TINY, "lambda_gate": 3})
+    assert learner.lambda_gate == 3 and learner.get_vec_normalize_env() is not None  # slil.yml normalizes
+
+
+# ------------------------------------------------------------------------------------------------- bc
+@pytest.mark.parametrize("env_id", TASKS)
+def test_bc_round_trip_spends_no_env_steps(env_id, tmp_path):
+    learner, loaded = _round_trip("bc", env_id, tmp_path, steps=10**6)
+    assert learner.num_timesteps == 0 and learner.epochs_trained == 2 and 1 <= learner.best_epoch <= 2
+    assert loaded.best_val_loss == learner.best_val_loss
+
+
+def test_bc_keeps_the_best_validation_epoch():
+    learner = make_learner("bc", "CartPole-v1", n_demonstrations=2, device="cpu", **TINY["bc"])
+    losses = []
+    learner.learn(0, callback=lambda: losses.append(learner.validation_loss()))
+    assert learner.n_train_pairs == int(0.7 * (learner.n_train_pairs + learner.n_val_pairs))
+    assert learner.validation_loss() == pytest.approx(min(losses)) == pytest.approx(learner.best_val_loss)
+    assert learner.best_epoch == int(np.argmin(losses)) + 1
