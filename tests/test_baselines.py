@@ -13,6 +13,7 @@ PPO_TINY = dict(n_envs=1, n_steps=64, batch_size=64, n_epochs=2, policy_kwargs={
 TINY = {
     "slil": PPO_TINY,
     "bc": dict(n_epochs=2, policy_kwargs={"net_arch": [16]}),
+    "gail": dict(PPO_TINY, demo_batch_size=64, n_disc_updates_per_round=2),
 }
 TASKS = ("CartPole-v1", "sb3_slil/Reacher1-v0")
 
@@ -42,7 +43,7 @@ def test_unknown_method_lists_the_known_ones():
     assert "\n" not in str(info.value)
 
 
-@pytest.mark.parametrize("method", ["bc", "slil"])
+@pytest.mark.parametrize("method", ["bc", "slil", "gail"])
 def test_demonstrations_of_another_env_are_refused(method):
     reacher = load_demonstrations("sb3_slil/Reacher1-v0", n=1)
     with pytest.raises(SLILInputError, match=r"shape \(8,\).*\(4,\)"):
@@ -83,3 +84,52 @@ def test_bc_keeps_the_best_validation_epoch():
     assert learner.n_train_pairs == int(0.7 * (learner.n_train_pairs + learner.n_val_pairs))
     assert learner.validation_loss() == pytest.approx(min(losses)) == pytest.approx(learner.best_val_loss)
     assert learner.best_epoch == int(np.argmin(losses)) + 1
+
+
+# ------------------------------------------------------------------------------------------------- gail
+@pytest.mark.parametrize("env_id", TASKS)
+def test_gail_round_trip(env_id, tmp_path):
+    learner, loaded = _round_trip("gail", env_id, tmp_path)
+    assert learner.num_timesteps == loaded.num_timesteps == 128
+    if env_id != "CartPole-v1":  # slil.yml normalizes MuJoCo observations: the statistics travel with the zip
+        np.testing.assert_array_equal(learner.get_vec_normalize_env().obs_rms.mean,
+                                      loaded.get_vec_normalize_env().obs_rms.mean)
+
+
+def test_gail_discriminator_sees_raw_states():
+    """Behind VecNormalize, every state the discriminator scores is a raw env state or a demonstration state."""
+    import torch
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
+
+    class RecordRaw(VecEnvWrapper):
+        def __init__(self, venv):
+            super().__init__(venv)
+            self.seen = []
+
+        def reset(self):
+            obs = self.venv.reset()
+            self.seen.extend(obs)
+            return obs
+
+        def step_wait(self):
+            obs, rewards, dones, infos = self.venv.step_wait()
+            self.seen.extend(obs)
+            self.seen.extend(info["terminal_observation"] for info in infos if "terminal_observation" in info)
+            return obs, rewards, dones, infos
+
+    env_id = "sb3_slil/Reacher1-v0"
+    recorder = RecordRaw(make_vec_env(env_id, n_envs=1, seed=0))
+    venv = VecNormalize(recorder, norm_reward=False)
+    learner = make_learner("gail", venv, n_demonstrations=2, device="cpu", **TINY["gail"])
+    scored = []
+    learner.reward_net.register_forward_pre_hook(lambda module, args: scored.append(args[0].detach().clone()))
+    learner.learn(128)
+    states = torch.cat(scored).numpy().astype(np.float32)
+    expert = np.concatenate([t.obs for t in load_demonstrations(env_id, n=2)]).astype(np.float32)
+    raw = {row.tobytes() for row in np.asarray(recorder.seen, dtype=np.float32)}
+    demo = {row.tobytes() for row in expert}
+    assert all(row.tobytes() in raw | demo for row in states)
+    assert sum(row.tobytes() in raw for row in states) > 64 and sum(row.tobytes() in demo for row in states) > 64
+    normalized = {row.tobytes() for row in venv.normalize_obs(np.asarray(recorder.seen)).astype(np.float32)}
+    assert not any(row.tobytes() in normalized for row in states)
