@@ -63,6 +63,20 @@ class Undescribable(SLILInputError):
     """A model setting that plain JSON cannot describe (the zip is then saved without a safe description)."""
 
 
+class MissingDescription(SLILInputError):
+    """A zip without :data:`SAFE_MEMBER` (saved by SB3 itself or an older sb3_slil): only a pickled load reads it.
+
+    :param path: the zip.
+    :param remedy: how the caller's user may load it anyway, if they trust it (an argument, a CLI flag).
+    """
+
+    def __init__(self, path, remedy: str = "load it with safe=False"):
+        self.path = path
+        super().__init__(f"{path}: no {SAFE_MEMBER} member, so it cannot be loaded without unpickling (saved by "
+                         f"Stable-Baselines3 itself or by an older sb3_slil); only if you trust where it came "
+                         f"from, {remedy}")
+
+
 # ----------------------------------------------------------------------------------------------- allow-lists
 def _qualname(cls: type) -> str:
     return f"{cls.__module__}.{cls.__qualname__}"
@@ -318,10 +332,7 @@ def read_description(path: PathOrFile) -> Dict[str, Any]:
     try:
         with zipfile.ZipFile(path) as archive:
             if SAFE_MEMBER not in archive.namelist():
-                raise SLILInputError(
-                    f"{path}: no {SAFE_MEMBER} member, so it cannot be loaded without unpickling (saved by "
-                    f"Stable-Baselines3 itself or by an older sb3_slil); load it the unsafe way only if you trust "
-                    f"where it came from")
+                raise MissingDescription(path)
             if archive.getinfo(SAFE_MEMBER).file_size > MAX_DESCRIPTION_BYTES:
                 raise SLILInputError(f"{path}: {SAFE_MEMBER} is larger than {MAX_DESCRIPTION_BYTES} bytes")
             text = archive.read(SAFE_MEMBER)

@@ -31,6 +31,9 @@ def _parser() -> ArgumentParser:
     record.add_argument("--seed", type=non_negative_int, default=0)
     record.add_argument("--expert", type=Path, default=None, help="expert folder (default: bundled)")
     record.add_argument("--out", type=Path, default=None, help="output .npz (default: bundled train split)")
+    record.add_argument("--unsafe-pickle", action="store_true",
+                        help="UNSAFE: load --expert zips that lack sb3_slil's plain-JSON description with SB3's "
+                             "pickled load, which runs any code they carry (only for files you trust)")
 
     stats = sub.add_parser("stats", help="expert and random-policy return over fresh episodes")
     stats.add_argument("--env", required=True)
@@ -53,9 +56,17 @@ def _run(args) -> None:
                            not args.no_progress, args.mode)
         print(f"expert for {args.env} in {out}")
     elif args.command == "record":
+        from sb3_slil.common.safe_zip import MissingDescription
         from sb3_slil.experts.demonstrations import record_demonstrations
+        from sb3_slil.experts.storage import load_expert
 
-        out = record_demonstrations(args.env, args.n_episodes, args.seed, args.out, expert=args.expert)
+        expert = None
+        if args.expert is not None:
+            try:  # the safe way unless asked otherwise: an expert folder from elsewhere may carry code
+                expert = load_expert(args.expert, seed=args.seed, safe=not args.unsafe_pickle)
+            except MissingDescription as exc:
+                raise MissingDescription(exc.path, "rerun with --unsafe-pickle") from None
+        out = record_demonstrations(args.env, args.n_episodes, args.seed, args.out, expert=expert)
         print(f"{args.n_episodes} episodes of {args.env} in {out}")
     else:
         import json

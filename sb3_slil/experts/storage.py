@@ -6,7 +6,9 @@ Layout of ``<data>/experts/<slug>/``::
     mode0.zip               SB3 model of mode 0
     mode0_normalization.npz VecNormalize observation statistics of mode 0 (absent when trained without)
 
-Statistics are stored as plain arrays (``np.load(allow_pickle=False)``), not as SB3's pickled VecNormalize.
+Statistics are stored as plain arrays (``np.load(allow_pickle=False)``), not as SB3's pickled VecNormalize, and
+the models are loaded from the plain-JSON description each zip carries (:mod:`sb3_slil.common.safe_zip`), so
+loading an expert unpickles nothing.
 """
 
 from __future__ import annotations
@@ -69,14 +71,20 @@ def write_manifest(directory: Path, manifest: dict) -> None:
     write_text_atomic(directory / MANIFEST, json.dumps(manifest, indent=2) + "\n")
 
 
-def load_expert(env_id_or_path: Union[str, Path], seed: int = 0, device: str = "cpu") -> Expert:
+def load_expert(env_id_or_path: Union[str, Path], seed: int = 0, device: str = "cpu", safe: bool = True) -> Expert:
     """The expert of a task (bundled) or in a folder, as an :class:`Expert` with SB3's ``predict``.
 
     :param env_id_or_path: a task id (``"Walker2d-v4"``) or a folder holding ``expert.json``.
     :param seed: seeds the mixture's mode draws.
+    :param device: where the models run.
+    :param safe: rebuild each model from its zip's plain-JSON description, unpickling nothing (a zip without
+        one is refused).  ``False`` uses SB3's pickled load, which runs whatever code the zip carries: only for
+        zips saved before sb3_slil described them, from a source you trust.
     """
     from sb3_contrib import TRPO
     from stable_baselines3 import PPO, SAC
+
+    from sb3_slil.common.safe_zip import load_model
 
     algos = {"trpo": TRPO, "ppo": PPO, "sac": SAC}
     as_folder = isinstance(env_id_or_path, Path) or Path(env_id_or_path).is_dir()
@@ -101,7 +109,7 @@ def load_expert(env_id_or_path: Union[str, Path], seed: int = 0, device: str = "
         model_path = directory / mode["model"]
         if not model_path.is_file():
             raise SLILInputError(f"{manifest_path}: mode {k} model {model_path} is missing")
-        model = algo.load(model_path, device=device)
+        model = load_model(algo, model_path, device=device) if safe else algo.load(model_path, device=device)
         normalizer = load_normalizer(directory / mode["normalization"]) if mode.get("normalization") else None
         components.append(ExpertComponent(model, normalizer))
     return Expert(components, [m["probability"] for m in modes], seed=seed)

@@ -19,6 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from sb3_slil.common.atomic import copy_atomic, write_text_atomic
 from sb3_slil.common.paths import cache_dir, slug
+from sb3_slil.common.safe_zip import save_model
 from sb3_slil.common.zoo_config import zoo_config, zoo_hyperparams_file
 from sb3_slil.experts.storage import expert_dir, restore_vecnormalize, save_vecnormalize, write_manifest
 from sb3_slil.tasks import Task, get_task
@@ -81,7 +82,7 @@ class ModeRun:
         if checkpoint.exists():
             shutil.rmtree(checkpoint)
         checkpoint.mkdir(parents=True)
-        model.save(checkpoint / "model.zip")
+        save_model(model, checkpoint / "model.zip")  # with its plain-JSON description: loadable without pickle
         venv = model.get_vec_normalize_env()
         if venv is not None:
             save_vecnormalize(checkpoint / "vecnormalize.npz", venv)
