@@ -20,7 +20,8 @@ only.  A model that plain JSON cannot describe (a linear schedule, an action-noi
 saves as SB3 would, with a description that says why it cannot be loaded safely; a zip without the member (saved
 by SB3 itself, or before sb3_slil wrote one) is refused.  Runtime state of an unfinished rollout (last
 observations, episode-info buffers) is not described: a safe load starts from a reset env, as SB3's own ``load``
-does when given an env.
+does when given an env.  What a file can make a safe load allocate is bounded only where the description lists
+it (its own size, Box elements); network widths and buffer sizes are the file's to choose, as in any model file.
 """
 
 from __future__ import annotations
@@ -199,8 +200,11 @@ def build_space(description: Any, where: str) -> spaces.Space:
         if not isinstance(values, list) or len(values) != size:
             raise SLILInputError(f"{where}: {name} must list {size} numbers")
         numbers = [_number(v, f"{where}.{name}") for v in values]
-        bounds.append(np.asarray(numbers, dtype=np.float64 if dtype.startswith("float") else np.int64)
-                      .astype(dtype).reshape(shape))
+        try:
+            bounds.append(np.asarray(numbers, dtype=np.float64 if dtype.startswith("float") else np.int64)
+                          .astype(dtype).reshape(shape))
+        except (OverflowError, ValueError):
+            raise SLILInputError(f"{where}: {name} does not fit dtype {dtype}") from None
     return spaces.Box(low=bounds[0], high=bounds[1], shape=tuple(shape), dtype=np.dtype(dtype))
 
 
