@@ -14,6 +14,7 @@ TINY = {
     "slil": PPO_TINY,
     "bc": dict(n_epochs=2, policy_kwargs={"net_arch": [16]}),
     "gail": dict(PPO_TINY, demo_batch_size=64, n_disc_updates_per_round=2),
+    "kde": dict(PPO_TINY, lambda_gate=1),
 }
 TASKS = ("CartPole-v1", "sb3_slil/Reacher1-v0")
 
@@ -43,7 +44,7 @@ def test_unknown_method_lists_the_known_ones():
     assert "\n" not in str(info.value)
 
 
-@pytest.mark.parametrize("method", ["bc", "slil", "gail"])
+@pytest.mark.parametrize("method", ["bc", "slil", "gail", "kde"])
 def test_demonstrations_of_another_env_are_refused(method):
     reacher = load_demonstrations("sb3_slil/Reacher1-v0", n=1)
     with pytest.raises(SLILInputError, match=r"shape \(8,\).*\(4,\)"):
@@ -133,3 +134,36 @@ def test_gail_discriminator_sees_raw_states():
     assert sum(row.tobytes() in raw for row in states) > 64 and sum(row.tobytes() in demo for row in states) > 64
     normalized = {row.tobytes() for row in venv.normalize_obs(np.asarray(recorder.seen)).astype(np.float32)}
     assert not any(row.tobytes() in normalized for row in states)
+
+
+# ------------------------------------------------------------------------------------------------- kde
+@pytest.mark.parametrize("env_id", TASKS)
+def test_kde_round_trip(env_id, tmp_path):
+    from sb3_slil.baselines.kde import KDESLIL, KDEStateDensity
+
+    learner, loaded = _round_trip("kde", env_id, tmp_path)
+    assert isinstance(learner, KDESLIL) and isinstance(learner.reward_wrapper.reward_fn.flow, KDEStateDensity)
+    assert learner.num_timesteps == 128
+
+
+def test_kde_density_is_imitation_s_in_raw_coordinates():
+    from sb3_slil.baselines.kde import KDEStateDensity
+    from sb3_slil.rewards import DensityReward
+
+    env_id = "sb3_slil/Reacher1-v0"
+    env = gym.make(env_id)
+    states = np.concatenate([t.obs for t in load_demonstrations(env_id, n=2)]).astype(np.float32)
+    density = KDEStateDensity(states, env.observation_space, env.action_space, env_id)
+    acts = np.zeros((5, *env.action_space.shape), dtype=np.float32)
+    imitation_score = density.density(states[:5], acts, states[:5], np.zeros(5))  # one state at a time
+    log_det = np.log(density.density._scaler.scale_).sum()
+    np.testing.assert_allclose(density.log_prob(states[:5]), imitation_score - log_det, rtol=1e-5)
+    # SLIL's reward reads it like a calibrated flow: expert states near 1, states far off them at the floor
+    reward = DensityReward(density)
+    far = states[:64] + 10 * states.std(0)
+    assert np.median(reward(states)) > 1.0 and np.all(reward(far) == reward.floor)
+
+
+def test_kde_takes_no_flow():
+    with pytest.raises(SLILInputError, match="flow= is not taken"):
+        make_learner("kde", "CartPole-v1", flow="CartPole-v1", device="cpu", **TINY["kde"])
