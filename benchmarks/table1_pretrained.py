@@ -30,26 +30,25 @@ PAPER_DCNF_25 = {"Hopper-v4": 0.49, "Walker2d-v4": 0.64}
 def measure(env_id: str, seeds) -> list:
     from sb3_slil.experts.demonstrations import load_demonstrations
     from sb3_slil.flows import load_pretrained
-    from sb3_slil.metrics import (
-        EMD_POINTS,
-        gaussian_emd_floor,
-        latent_emd,
-        latent_marginal_w1_sum,
-        marginal_w1_sum_floor,
-        trajectory_states,
-    )
+    from sb3_slil.metrics import EMD_POINTS, evaluate_flow, trajectory_states
 
     flow = load_pretrained(env_id, device="cpu")
     test = trajectory_states(load_demonstrations(env_id, "test"), include_last=True)
-    w1_floor, joint_floor = marginal_w1_sum_floor(flow.dim), gaussian_emd_floor(flow.dim)
-    return [{
-        "env_id": env_id, "dim": flow.dim, "seed": seed, "points": EMD_POINTS, "test_states": len(test),
-        "latent_w1_sum": round(latent_marginal_w1_sum(flow, test, seed=seed), 4),
-        "latent_w1_sum_floor": round(w1_floor, 4),
-        "latent_emd": round(latent_emd(flow, test, seed=seed), 4), "latent_emd_floor": round(joint_floor, 4),
-        "paper_dcnf_25": PAPER_DCNF_25.get(env_id, ""), "flow_iterations": flow.training_summary.get("iterations"),
-        "commit": code_version()["commit"],
-    } for seed in seeds]
+    rows = []
+    for seed in seeds:
+        # no test log-likelihood here: one pass over every test state per seed, and this table does not show it
+        result = evaluate_flow(flow, test, EMD_POINTS, seed, metrics=("latent_w1_sum", "latent_w1_sum_floor",
+                                                                      "latent_emd", "gaussian_emd_floor"))
+        rows.append({
+            "env_id": env_id, "dim": flow.dim, "seed": seed, "points": EMD_POINTS, "test_states": len(test),
+            "latent_w1_sum": round(result["latent_w1_sum"], 4),
+            "latent_w1_sum_floor": round(result["latent_w1_sum_floor"], 4),
+            "latent_emd": round(result["latent_emd"], 4),
+            "latent_emd_floor": round(result["gaussian_emd_floor"], 4),
+            "paper_dcnf_25": PAPER_DCNF_25.get(env_id, ""),
+            "flow_iterations": flow.training_summary.get("iterations"), "commit": code_version()["commit"],
+        })
+    return rows
 
 
 def main() -> None:

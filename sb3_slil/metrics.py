@@ -12,16 +12,25 @@ the L1 distance between their cumulative sums — the 1-D W1 — so a per-dimens
 magnitudes.  A joint point-cloud EMD cannot: its finite-sample floor (:func:`gaussian_emd_floor`, 2.1 in 11-d
 and 3.2 in 17-d at 2000 points) is above the paper's DCNF values, while the per-dimension sum's floor
 (:func:`marginal_w1_sum_floor`, about 0.45 and 0.68) sits at their level (0.49 and 0.64).
+
+:func:`evaluate_flow` measures a fitted flow with all of these at once (the flows CLI's ``evaluate`` and the
+density benchmarks use it), under stable key names.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+import functools
+from typing import Dict, Iterable, Optional, Sequence, Union
 
 import numpy as np
 
 #: default number of points per side of an EMD (the exact solver's cost grows ~n³)
 EMD_POINTS = 2000
+#: default number of points of :func:`marginal_latent_emd` (1-D distances are cheap, so more points, less noise)
+MARGINAL_POINTS = 20_000
+#: what :func:`evaluate_flow` measures: its result's keys besides the sample sizes, in the order computed
+FLOW_METRICS = ("test_log_prob", "latent_w1_sum", "latent_w1_sum_floor", "latent_emd", "gaussian_emd_floor",
+                "marginal_latent_emd")
 
 
 def scaled_return(returns, expert_return: float, random_return: float):
@@ -71,7 +80,7 @@ def gaussian_emd_floor(dim: int, n_points: int = EMD_POINTS, seed: int = 0) -> f
     return emd(rng.standard_normal((n_points, dim)), rng.standard_normal((n_points, dim)), n_points, seed)
 
 
-def marginal_latent_emd(flow, states: np.ndarray, n_points: int = 20_000, seed: int = 0) -> float:
+def marginal_latent_emd(flow, states: np.ndarray, n_points: int = MARGINAL_POINTS, seed: int = 0) -> float:
     """Mean over latent dimensions of the 1-D EMD between the latents and N(0, 1) samples (scipy's exact 1-D
     Wasserstein distance), a cheap view that does not grow with the dimension the way the joint EMD does."""
     from scipy.stats import wasserstein_distance
@@ -125,6 +134,68 @@ def test_log_likelihood(flow, states: np.ndarray) -> float:
 
 
 test_log_likelihood.__test__ = False  # a metric, not a pytest test
+
+
+@functools.lru_cache(maxsize=None)
+def _floors(dim: int, n_points: int) -> Dict[str, float]:
+    # a property of (dimension, sample size) alone, and an exact 2000-point EMD costs seconds: computed once
+    return {"latent_w1_sum_floor": marginal_w1_sum_floor(dim, n_points),
+            "gaussian_emd_floor": gaussian_emd_floor(dim, n_points)}
+
+
+def _test_states(test, dim: int) -> np.ndarray:
+    if not isinstance(test, np.ndarray):
+        test = list(test)
+        test = trajectory_states(test, include_last=True) if test and hasattr(test[0], "obs") else np.asarray(test)
+    if test.ndim != 2 or test.shape[1] != dim or len(test) == 0:
+        from sb3_slil.common.errors import SLILInputError
+
+        raise SLILInputError(f"test states have shape {test.shape}; the flow is for {dim}-dimensional states")
+    return test
+
+
+def evaluate_flow(flow, test: Union[np.ndarray, Sequence], n_points: int = EMD_POINTS, seed: int = 0,
+                  marginal_points: int = MARGINAL_POINTS, metrics: Optional[Iterable[str]] = None
+                  ) -> Dict[str, Union[int, float]]:
+    """A fitted flow's density metrics on held-out expert data (paper Fig. 9 and Table 1), in one place.
+
+    Returns ``test_states``, ``emd_points`` and ``marginal_points`` (the sample sizes) and, for each name of
+    :data:`FLOW_METRICS` (or of ``metrics``): ``test_log_prob`` (:func:`test_log_likelihood`, nats per state, all
+    test states), ``latent_w1_sum`` (:func:`latent_marginal_w1_sum`, the paper's Table 1 estimator) and its
+    perfect-flow floor ``latent_w1_sum_floor`` (:func:`marginal_w1_sum_floor`), ``latent_emd``
+    (:func:`latent_emd`, joint) and its floor ``gaussian_emd_floor`` (:func:`gaussian_emd_floor`), and
+    ``marginal_latent_emd`` (:func:`marginal_latent_emd` at ``marginal_points``).  Values are unrounded floats.
+
+    :param flow: a fitted flow (``encode`` and ``log_prob``, e.g. :class:`sb3_slil.flows.DCNF`).
+    :param test: held-out ``imitation`` trajectories (their states, final observations included) or an
+        (n, dim) array of states.
+    :param n_points: points per side of the latent EMD and of the Table 1 estimator.
+    :param seed: subsampling and reference-sample seed of the latent distances.  The floors do not depend on it
+        (they belong to the dimension and ``n_points``), so rows of several seeds share them.
+    :param marginal_points: points of the per-dimension latent EMD.
+    :param metrics: the subset of :data:`FLOW_METRICS` to compute (None: all; the floors cost seconds once per
+        dimension, the test log-likelihood one pass over every test state).
+    :raises SLILInputError: test states that are not (n, ``flow.dim``).
+    """
+    wanted = FLOW_METRICS if metrics is None else tuple(metrics)
+    unknown = sorted(set(wanted) - set(FLOW_METRICS))
+    if unknown:
+        raise ValueError(f"unknown flow metric(s) {', '.join(unknown)}; known: {', '.join(FLOW_METRICS)}")
+    states = _test_states(test, flow.dim)
+    result: Dict[str, Union[int, float]] = {"test_states": len(states), "emd_points": int(n_points),
+                                            "marginal_points": int(marginal_points)}
+    measures = {
+        "test_log_prob": lambda: test_log_likelihood(flow, states),
+        "latent_w1_sum": lambda: latent_marginal_w1_sum(flow, states, n_points, seed),
+        "latent_w1_sum_floor": lambda: _floors(flow.dim, int(n_points))["latent_w1_sum_floor"],
+        "latent_emd": lambda: latent_emd(flow, states, n_points, seed),
+        "gaussian_emd_floor": lambda: _floors(flow.dim, int(n_points))["gaussian_emd_floor"],
+        "marginal_latent_emd": lambda: marginal_latent_emd(flow, states, marginal_points, seed),
+    }
+    for name in FLOW_METRICS:
+        if name in wanted:
+            result[name] = measures[name]()
+    return result
 
 
 def trajectory_states(trajectories: Sequence, include_last: bool = False) -> np.ndarray:

@@ -81,7 +81,7 @@ def _run(args) -> None:
         from sb3_slil.common.env_ids import check_same_env
         from sb3_slil.experts.demonstrations import load_demonstrations
         from sb3_slil.flows.dcnf import DCNF
-        from sb3_slil.metrics import latent_emd, latent_marginal_w1_sum, test_log_likelihood, trajectory_states
+        from sb3_slil.metrics import evaluate_flow, trajectory_states
 
         flow = DCNF.load(args.path)
         check_same_env(flow.env_id, args.env, f"flow {args.path}", args.allow_other_env,
@@ -90,11 +90,11 @@ def _run(args) -> None:
         if states.shape[1] != flow.dim:
             raise SLILInputError(f"{args.path}: flow is for {flow.dim}-dimensional states, {args.env} has "
                                  f"{states.shape[1]}")
+        result = evaluate_flow(flow, states, args.emd_points,
+                               metrics=("test_log_prob", "latent_w1_sum", "latent_emd"))
         print(json.dumps({"env_id": args.env, "test_trajectories": args.n_test, "test_states": len(states),
-                          "test_log_likelihood": test_log_likelihood(flow, states),
-                          "latent_w1_sum": latent_marginal_w1_sum(flow, states, args.emd_points),
-                          "latent_emd": latent_emd(flow, states, args.emd_points),
-                          "emd_points": args.emd_points}, indent=2))
+                          "test_log_likelihood": result["test_log_prob"], "latent_w1_sum": result["latent_w1_sum"],
+                          "latent_emd": result["latent_emd"], "emd_points": args.emd_points}, indent=2))
     else:
         from sb3_slil.flows.serialization import read_flow_file
 
