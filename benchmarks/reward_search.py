@@ -79,6 +79,35 @@ def run(env_id: str, variant: str, seed: int, timesteps: int, eval_every: int, n
         append_row(CSV, row)
 
 
+def _plot(rows) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = sorted({r["env_id"] for r in rows})
+    if not tasks:
+        return
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.5 * len(tasks), 3.8), squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=True):
+        runs = {}
+        for r in rows:
+            if r["env_id"] == task:
+                flow = f", {r['flow']}" if r.get("flow") not in (None, "", "default") else ""
+                key = f"{r['variant']} @{r['package']}{flow}, seed {r['seed']}"
+                runs.setdefault(key, []).append((int(r["env_steps"]), float(r["scaled_return"])))
+        for key, points in sorted(runs.items()):
+            points.sort()
+            ax.plot([p[0] for p in points], [p[1] for p in points], marker="o", ms=3, label=key)
+        ax.axhline(1.0, color="k", lw=0.5)
+        ax.axhline(0.0, color="k", lw=0.5, ls=":")
+        ax.set(title=task, xlabel="env steps", ylabel="scaled return (expert 1, random 0)")
+        ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(RESULTS_DIR / "reward_search.png", dpi=110)
+    plt.close(fig)
+
+
 def report() -> None:
     rows = read_rows(CSV)
     final = {}
@@ -103,6 +132,18 @@ def report() -> None:
                        f"{np.mean([float(r['near_target']) for r in group]):.2f} / {group[0]['mode_frequencies']}")
         lines.append(f"| {env_id} | {variant} | {n_demos} | {package} | {len(group)} | {steps:,} | "
                      f"{np.mean(scaled):.2f} ± {np.std(scaled):.2f} | {np.mean(lengths):.0f} | {reacher} |")
+    _plot(rows)
+    lines = ["![learning curves](reward_search.png)", "", *lines]
+    lines += ["", " ".join([
+        "Packages (the git tree of `sb3_slil/` a row was made with) differ in the `soft` reward's form:",
+        "`7405131` paid r − f with f = −10 (rewards near 10 per step); `2afbd82` and `cd924e8` divide by |f|",
+        "(rewards near 1 per step), f = −10 unless the variant sets `reward_min`; later packages default to",
+        "f = −3. Commands: `python benchmarks/reward_search.py --env Walker2d-v4 --variant density_soft",
+        "--seed 0 --timesteps 500000` (and `--variant density_soft_floor3`); `python",
+        "benchmarks/reward_search.py --env sb3_slil/Reacher4-v0 --variant slil_soft --seed 0 --timesteps",
+        "200000 --eval-every 25000 [--flow FLOW]`, the other flow trained with its noise level falling to",
+        "0.3 instead of 0; the 7405131 run was stopped at 150k steps and its printed rows added with",
+        "`--import-log`."])]
     lines += ["", "Variants (SLIL keyword arguments on top of `hyperparams/slil.yml`): " + "; ".join(
         f"`{name}` = `{kwargs}`" for name, kwargs in VARIANTS.items()) + ". Evaluation: deterministic policy, "
         "the env's true reward, env seeds from 10,000 + 100·seed (training seeds are below 100). Raw rows, "
