@@ -39,17 +39,18 @@ TAIL = 3
 
 def grid() -> List[Cell]:
     cells = []
-    # the goals first: SLIL against its BC term at 4 demonstrations, then the 25-demonstration Walker2d
-    # runs of the density reward alone and of SLIL; the rest of the grid after
-    priority = [(4, tuple(TASKS), ("slil", "bc_only")), (25, ("Walker2d-v4",), ("density_only", "slil")),
-                (4, tuple(TASKS), ("density_only", "slil_raw")), (25, tuple(TASKS), METHODS)]
-    for n_demos, tasks, methods in priority:
+    # the goals first, one seed at a time (a sweep cut short has every goal on some seeds): SLIL against
+    # its BC term at 4 demonstrations, and the 25-demonstration Walker2d runs of the density reward alone and of
+    # SLIL; then the rest of the grid
+    goals = [(4, task, method) for task in TASKS for method in ("slil", "bc_only")] + [
+        (25, "Walker2d-v4", "density_only"), (25, "Walker2d-v4", "slil")]
+    rest = [(n, task, method) for n in DEMONSTRATIONS for task in TASKS for method in METHODS]
+    for group in (goals, rest):
         for seed in SEEDS:
-            for task in tasks:
-                for method in methods:
-                    cell = Cell.make("ablation", task, method, n_demos, seed, TASKS[task])
-                    if cell not in cells:
-                        cells.append(cell)
+            for n_demos, task, method in group:
+                cell = Cell.make("ablation", task, method, n_demos, seed, TASKS[task])
+                if cell not in cells:
+                    cells.append(cell)
     return cells
 
 
