@@ -15,6 +15,7 @@ TINY = {
     "bc": dict(n_epochs=2, policy_kwargs={"net_arch": [16]}),
     "gail": dict(PPO_TINY, demo_batch_size=64, n_disc_updates_per_round=2),
     "kde": dict(PPO_TINY, lambda_gate=1),
+    "dril": dict(PPO_TINY, ensemble_epochs=3),
 }
 TASKS = ("CartPole-v1", "sb3_slil/Reacher1-v0")
 
@@ -44,7 +45,7 @@ def test_unknown_method_lists_the_known_ones():
     assert "\n" not in str(info.value)
 
 
-@pytest.mark.parametrize("method", ["bc", "slil", "gail", "kde"])
+@pytest.mark.parametrize("method", ["bc", "slil", "gail", "kde", "dril"])
 def test_demonstrations_of_another_env_are_refused(method):
     reacher = load_demonstrations("sb3_slil/Reacher1-v0", n=1)
     with pytest.raises(SLILInputError, match=r"shape \(8,\).*\(4,\)"):
@@ -167,3 +168,51 @@ def test_kde_density_is_imitation_s_in_raw_coordinates():
 def test_kde_takes_no_flow():
     with pytest.raises(SLILInputError, match="flow= is not taken"):
         make_learner("kde", "CartPole-v1", flow="CartPole-v1", device="cpu", **TINY["kde"])
+
+
+# ------------------------------------------------------------------------------------------------- dril
+@pytest.mark.parametrize("env_id", TASKS)
+def test_dril_round_trip(env_id, tmp_path):
+    learner, loaded = _round_trip("dril", env_id, tmp_path)
+    assert loaded.cost_threshold == learner.cost_threshold is not None
+    obs, acts = learner._expert_obs[:32], learner._expert_acts[:32]
+    np.testing.assert_array_equal(loaded.ensemble.cost(obs, acts), learner.ensemble.cost(obs, acts))
+
+
+@pytest.mark.parametrize("env_id, far_penalized", [("sb3_slil/Reacher1-v0", 0.8), ("CartPole-v1", 0.1)])
+def test_dril_reward_is_plus_one_on_expert_pairs_and_minus_one_far_from_them(env_id, far_penalized):
+    """+1 on 98% of the expert pairs (the quantile is theirs); −1 on most random pairs far from them.  CartPole's
+    members all learn 'push towards the lean', which extrapolates alike far from the data, so they agree there
+    more often than Reacher's do (the share of −1 is still many times the expert pairs' 2%)."""
+    learner = make_learner("dril", env_id, n_demonstrations=2, device="cpu", **{**TINY["dril"],
+                                                                              "ensemble_epochs": 10})
+    learner.learn(64)
+    expert = learner.dril_reward(learner._expert_obs, learner._expert_acts)
+    assert set(np.unique(expert)) <= {-1.0, 1.0} and (expert == 1).mean() >= 0.97
+    rng = np.random.default_rng(0)
+    mean, std = learner._expert_obs.mean(0), learner._expert_obs.std(0)
+    far = (mean + std * rng.uniform(-10, 10, size=(1000, len(mean)))).astype(np.float32)
+    learner.action_space.seed(0)
+    actions = np.stack([learner.action_space.sample() for _ in range(len(far))])
+    assert (learner.dril_reward(far, actions) == -1).mean() >= far_penalized
+
+
+def test_dril_bc_step_follows_every_ppo_minibatch_step():
+    learner = make_learner("dril", "CartPole-v1", n_demonstrations=2, device="cpu", **TINY["dril"])
+    learner.learn(64)
+    steps = []
+    step = learner.policy.optimizer.step
+    learner.policy.optimizer.step = lambda *a, **k: (steps.append(1), step(*a, **k))[1]
+    learner.train()  # on the rollout learn() left
+    recorded = learner.logger.name_to_value
+    minibatches = PPO_TINY["n_epochs"] * (PPO_TINY["n_steps"] // PPO_TINY["batch_size"])
+    assert recorded["train/bc_steps"] == minibatches and len(steps) == 2 * minibatches  # PPO's, then BC's
+    assert np.isfinite(recorded["train/bc_loss"])
+
+
+def test_dril_reward_wrapper_sits_beneath_vecnormalize():
+    from sb3_slil.baselines.dril import VecDRILReward
+
+    learner = make_learner("dril", "sb3_slil/Reacher1-v0", n_demonstrations=2, device="cpu", **TINY["dril"])
+    normalizer = learner.get_vec_normalize_env()
+    assert normalizer is not None and isinstance(normalizer.venv, VecDRILReward)

@@ -1,0 +1,367 @@
+"""``dril``: Disagreement-Regularized Imitation Learning.
+
+Paper: Brantley, Sun and Henaff, "Disagreement-Regularized Imitation Learning" (ICLR 2020, OpenReview
+rkgbYyHtwB).  An ensemble of E policies, each trained by behaviour cloning on a bootstrap resample of the expert
+pairs, estimates the posterior over expert policies; where its members disagree, the learner has left the
+expert's support.  The learner is trained on two terms (paper Alg. 1):
+
+- the uncertainty cost C_U(s, a), clipped against its q-quantile on the expert pairs:
+  C_U^clip(s, a) = −1 if C_U(s, a) ≤ q_0.98 else +1, optimized by PPO with reward −C_U^clip (so +1 / −1);
+- the behaviour-cloning loss on the expert pairs, one BC gradient step after every PPO minibatch step.
+
+C_U(s, a) (paper §3, "Var_{π∼Π_E}(π(a|s))"):
+
+- ``Discrete``: the variance over the members of their probabilities π_i(a|s) (the paper's; the reference code
+  takes the members' logits instead);
+- ``Box``: ``continuous_cost="projected"`` (the default) — aᵀ Cov_i[μ_i(s)] a, the variance of the members'
+  mean actions projected on a (the reference code's form for continuous actions, actions and means clipped to the
+  action bounds); ``"trace"`` — Σ_j Var_i[μ_i(s)_j], the same disagreement without the action, for comparison.
+
+Defaults from the paper's reference code: E = 5 members on resamples drawn with replacement, quantile 0.98,
+ensemble learning rate 2.5e-4 and batch 100, the BC term's batch 100.  Ours, and why: ``ensemble_epochs=50``
+(the reference trains 2001 epochs on a few trajectories; 50 epochs over 25 trajectories is as many gradient steps
+as our BC baseline takes, and minutes on a CPU); members share the policy's network (``policy_kwargs``) and read
+states standardized with the expert's mean and standard deviation (raw MuJoCo states are badly scaled); one
+quantile over all expert pairs for every action (the paper's).  Three defects of the reference code are not
+reproduced: its per-action quantile bounds were closures binding the loop variable late (every action got the
+last action's bound), its no-clipping branch names an undefined variable, and its quantile came from
+demonstrations the ensemble was not trained on.  Here the quantile is taken over the expert pairs the ensemble
+was fitted to (the union of its resamples), so "+1 on the expert's own pairs" holds by construction for 98% of
+them.
+
+The reward wrapper sits beneath any VecNormalize (as RL-Zoo stacks them): the ensemble reads raw states, the
+policy normalized ones, and the BC term feeds expert states through the same normalization as the policy.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+from typing import Any, ClassVar, Dict, List, Optional, Sequence, Type, TypeVar, Union
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from sb3_slil.baselines.common import (
+    expert_pairs,
+    install_beneath_normalize,
+    load_demonstrations,
+    make_env,
+    positive_float,
+    positive_int,
+    ppo_settings,
+)
+from sb3_slil.common.env_ids import env_id_of
+from sb3_slil.common.errors import SLILInputError
+from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+
+SelfDRIL = TypeVar("SelfDRIL", bound="DRIL")
+CONTINUOUS_COSTS = ("projected", "trace")
+
+
+class DisagreementEnsemble(th.nn.Module):
+    """E behaviour-cloned policies on standardized raw states, and their disagreement C_U(s, a).
+
+    :param observation_space: the env's (raw) observation space.
+    :param action_space: the env's action space (``Discrete`` or ``Box``).
+    :param n_members: E.
+    :param policy_kwargs: each member's network (SB3 ``ActorCriticPolicy`` arguments).
+    :param continuous_cost: ``"projected"`` or ``"trace"`` (see the module docstring); ignored for ``Discrete``.
+    """
+
+    def __init__(self, observation_space, action_space, n_members: int = 5,
+                 policy_kwargs: Optional[Dict[str, Any]] = None, continuous_cost: str = "projected"):
+        super().__init__()
+        if not isinstance(action_space, (spaces.Discrete, spaces.Box)):
+            raise SLILInputError(f"DRIL takes Discrete or Box actions, got {action_space}")
+        if continuous_cost not in CONTINUOUS_COSTS:
+            raise SLILInputError(f"continuous_cost must be one of {', '.join(CONTINUOUS_COSTS)}, got "
+                                 f"{continuous_cost!r}")
+        if positive_int(n_members, "n_ensemble") < 2:
+            raise SLILInputError("n_ensemble must be at least 2 (a variance over the members)")
+        self.action_space, self.continuous_cost = action_space, continuous_cost
+        self.members = th.nn.ModuleList(
+            ActorCriticPolicy(observation_space, action_space, lambda _: 0.0, **(policy_kwargs or {}))
+            for _ in range(n_members))
+        dim = int(np.prod(observation_space.shape))
+        self.register_buffer("obs_mean", th.zeros(dim))
+        self.register_buffer("obs_std", th.ones(dim))
+
+    def _standardize(self, obs: th.Tensor) -> th.Tensor:
+        return (obs.reshape(len(obs), -1) - self.obs_mean) / self.obs_std
+
+    def log_prob(self, k: int, obs: th.Tensor, acts: th.Tensor) -> th.Tensor:
+        """log π_k(a | s) of member k (what its BC loss maximizes)."""
+        _, log_prob, _ = self.members[k].evaluate_actions(self._standardize(obs), acts)
+        return log_prob
+
+    @th.no_grad()
+    def cost(self, obs: np.ndarray, acts: np.ndarray, batch_size: int = 4096) -> np.ndarray:
+        """C_U(s, a) for a batch of raw states and actions, shape (n,)."""
+        device = self.obs_mean.device
+        out = []
+        for start in range(0, len(obs), batch_size):
+            o = th.as_tensor(np.asarray(obs[start:start + batch_size], dtype=np.float32), device=device)
+            x = self._standardize(o)
+            dists = [m.get_distribution(x).distribution for m in self.members]
+            if isinstance(self.action_space, spaces.Discrete):
+                a = th.as_tensor(np.asarray(acts[start:start + batch_size]), device=device).long().reshape(-1)
+                probs = th.stack([d.probs.gather(1, a[:, None]).squeeze(1) for d in dists])  # (E, n): π_i(a|s)
+                out.append(probs.var(0, unbiased=True))
+            else:
+                low = th.as_tensor(self.action_space.low, device=device)
+                high = th.as_tensor(self.action_space.high, device=device)
+                means = th.stack([th.clamp(d.mean, low, high) for d in dists])  # (E, n, d): μ_i(s)
+                if self.continuous_cost == "trace":
+                    out.append(means.var(0, unbiased=True).sum(-1))
+                else:
+                    a = th.as_tensor(np.asarray(acts[start:start + batch_size], dtype=np.float32), device=device)
+                    a = th.clamp(a.reshape(means.shape[1:]), low, high)
+                    projected = ((means - means.mean(0)) * a).sum(-1)  # (E, n): (μ_i − μ̄)ᵀ a
+                    out.append((projected ** 2).sum(0) / (len(self.members) - 1))  # aᵀ Cov_i[μ_i] a
+        return th.cat(out).cpu().numpy() if out else np.zeros(0, dtype=np.float32)
+
+
+class VecDRILReward(VecEnvWrapper):
+    """Pays DRIL's clipped reward for each step: +1 where the ensemble's disagreement at (s_t, a_t) is within its
+    expert quantile, −1 elsewhere; the env's reward stays in ``info["original_env_rew"]``.
+
+    :param venv: the raw envs (put it beneath VecNormalize).
+    :param reward_fn: maps (raw states, actions) to rewards (:meth:`DRIL.dril_reward`).
+    """
+
+    def __init__(self, venv: VecEnv, reward_fn):
+        super().__init__(venv)
+        self.reward_fn = reward_fn
+        self._obs: Optional[np.ndarray] = None
+        self._actions: Optional[np.ndarray] = None
+
+    def reset(self):
+        self._obs = self.venv.reset()
+        return self._obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+        self.venv.step_async(actions)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        # the reward of step t is C_U at (s_t, a_t): s_t is the state the action was taken in, not the next one
+        scored = self.reward_fn(self._obs, self._actions).astype(np.float32)
+        for info, reward in zip(infos, rewards, strict=True):
+            info["original_env_rew"] = reward
+        self._obs = obs  # after an episode's end, the next episode's first state (auto-reset)
+        return obs, scored, dones, infos
+
+
+class DRIL(PPO):
+    """PPO on DRIL's clipped disagreement reward, with a BC step after every PPO minibatch step.
+
+    :param policy: as PPO (``"MlpPolicy"``, ...).
+    :param env: as PPO; a :class:`VecDRILReward` is installed beneath its VecNormalize.
+    :param demonstrations: expert trajectories, a demonstration ``.npz`` or an env id; default: the env's id
+        (its bundled demonstrations).  Kept out of the saved zip.
+    :param n_demonstrations: use only the first N trajectories.
+    :param n_ensemble: E, members of the ensemble (the paper's 5).
+    :param ensemble_epochs: epochs over its resample each member is trained.
+    :param ensemble_lr: the members' Adam learning rate (reference: 2.5e-4).
+    :param ensemble_batch_size: expert pairs per member step (reference: 100).
+    :param quantile: q of the clipping (the paper's 0.98).
+    :param continuous_cost: ``"projected"`` (aᵀ Cov a) or ``"trace"`` for ``Box`` actions.
+    :param bc_coef: weight of the BC term.
+    :param bc_batch_size: expert pairs per BC step (reference: 100).
+    :param allow_other_env: accept demonstrations recorded on another env id.
+    :param ppo_kwargs: everything else is PPO's.
+    """
+
+    policy_aliases: ClassVar[Dict[str, Type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy, "CnnPolicy": CnnPolicy, "MultiInputPolicy": MultiInputPolicy,
+    }
+
+    def __init__(self, policy, env, demonstrations: Union[None, str, Path, Sequence] = None,
+                 n_demonstrations: Optional[int] = None, n_ensemble: int = 5, ensemble_epochs: int = 50,
+                 ensemble_lr: float = 2.5e-4, ensemble_batch_size: int = 100, quantile: float = 0.98,
+                 continuous_cost: str = "projected", bc_coef: float = 1.0, bc_batch_size: int = 100,
+                 allow_other_env: bool = False, _init_setup_model: bool = True, **ppo_kwargs):
+        super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)
+        self.demonstrations = demonstrations
+        self.n_demonstrations = None if n_demonstrations is None else positive_int(n_demonstrations,
+                                                                                     "n_demonstrations")
+        self.n_ensemble = positive_int(n_ensemble, "n_ensemble")
+        self.ensemble_epochs = positive_int(ensemble_epochs, "ensemble_epochs")
+        self.ensemble_lr = positive_float(ensemble_lr, "ensemble_lr")
+        self.ensemble_batch_size = positive_int(ensemble_batch_size, "ensemble_batch_size")
+        if isinstance(quantile, bool) or not isinstance(quantile, (int, float)) or not 0 < quantile < 1:
+            raise SLILInputError(f"quantile must be a number strictly between 0 and 1, got {quantile!r}")
+        self.quantile = float(quantile)
+        self.continuous_cost = continuous_cost
+        if isinstance(bc_coef, bool) or not isinstance(bc_coef, (int, float)) or not 0 <= bc_coef < float("inf"):
+            raise SLILInputError(f"bc_coef must be a finite number >= 0, got {bc_coef!r}")
+        self.bc_coef = float(bc_coef)
+        self.bc_batch_size = positive_int(bc_batch_size, "bc_batch_size")
+        self.allow_other_env = bool(allow_other_env)
+        #: C_U's clipping bound (its `quantile` on the expert pairs), set once the ensemble is trained
+        self.cost_threshold: Optional[float] = None
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------------------------------------- set-up
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self.ensemble = DisagreementEnsemble(self.observation_space, self.action_space, self.n_ensemble,
+                                             self.policy_kwargs, self.continuous_cost).to(self.device)
+        self.reward_wrapper = None
+        if self.env is not None:
+            self._setup_imitation(self.env)
+
+    def _setup_imitation(self, env: VecEnv) -> None:
+        """Load and check the demonstrations and install the reward wrapper beneath VecNormalize."""
+        env_id = env_id_of(env)
+        trajectories = load_demonstrations(self.demonstrations, env_id, self.observation_space,
+                                           self.action_space, self.n_demonstrations, self.allow_other_env)
+        self._expert_obs, self._expert_acts = expert_pairs(trajectories)
+        inner = env
+        while isinstance(inner, VecEnvWrapper):
+            if isinstance(inner, VecDRILReward):
+                inner.reward_fn = self.dril_reward
+                self.reward_wrapper = inner
+                return
+            inner = inner.venv
+        top, self.reward_wrapper = install_beneath_normalize(env, lambda raw: VecDRILReward(raw, self.dril_reward))
+        self.env = top
+
+    def set_env(self, env, force_reset: bool = True) -> None:
+        super().set_env(env, force_reset)
+        self._setup_imitation(self.env)
+
+    def _get_torch_save_params(self):
+        state_dicts, tensors = super()._get_torch_save_params()
+        return [*state_dicts, "ensemble"], tensors  # the ensemble is the reward: it travels with the model
+
+    def _excluded_save_params(self) -> List[str]:
+        return [*super()._excluded_save_params(), "demonstrations", "reward_wrapper", "ensemble", "_expert_obs",
+                "_expert_acts"]
+
+    # ------------------------------------------------------------------------------------------------- ensemble
+    def train_ensemble(self) -> None:
+        """Fit each member by BC on its own bootstrap resample of the expert pairs, then set the clipping bound
+        to the ``quantile`` of C_U over those pairs (those the ensemble was fitted to)."""
+        obs, acts = self._expert_obs, self._expert_acts
+        n = len(obs)
+        self.ensemble.obs_mean.copy_(th.as_tensor(obs.reshape(n, -1).mean(0)))
+        self.ensemble.obs_std.copy_(th.as_tensor(np.maximum(obs.reshape(n, -1).std(0), 1e-6)))
+        rng = np.random.default_rng(self.seed)
+        discrete = isinstance(self.action_space, spaces.Discrete)
+        obs_t = th.as_tensor(obs, device=self.device)
+        acts_t = th.as_tensor(acts, device=self.device, dtype=th.long if discrete else th.float32)
+        self.ensemble.train()
+        for k in range(self.n_ensemble):
+            resample = rng.integers(0, n, size=n)  # bootstrap: n pairs drawn with replacement
+            optimizer = th.optim.Adam(self.ensemble.members[k].parameters(), lr=self.ensemble_lr)
+            for _ in range(self.ensemble_epochs):
+                order = resample[rng.permutation(n)]
+                losses = []
+                for start in range(0, n, self.ensemble_batch_size):
+                    batch = th.as_tensor(order[start:start + self.ensemble_batch_size], device=self.device)
+                    loss = -self.ensemble.log_prob(k, obs_t[batch], acts_t[batch]).mean()
+                    optimizer.zero_grad()
+                    loss.backward()
+                    optimizer.step()
+                    losses.append(loss.item())
+            self.logger.record(f"dril/ensemble_{k}_nll", float(np.mean(losses)))
+        self.ensemble.eval()
+        self.cost_threshold = float(np.quantile(self.ensemble.cost(obs, acts), self.quantile))
+        self.logger.record("dril/cost_threshold", self.cost_threshold)
+
+    def dril_reward(self, obs: np.ndarray, acts: np.ndarray) -> np.ndarray:
+        """−C_U^clip(s, a): +1 where C_U(s, a) is within its expert quantile, −1 elsewhere."""
+        if self.cost_threshold is None:
+            raise RuntimeError("DRIL's ensemble is not trained yet: call learn() or train_ensemble() first")
+        return np.where(self.ensemble.cost(obs, acts) <= self.cost_threshold, 1.0, -1.0).astype(np.float32)
+
+    # ------------------------------------------------------------------------------------------------- loop
+    def _expert_batch(self, size: int):
+        index = np.random.randint(0, len(self._expert_obs), size=size)
+        obs = self._expert_obs[index]
+        normalizer = self.get_vec_normalize_env()
+        if normalizer is not None:
+            obs = normalizer.normalize_obs(obs)  # the policy's view of the expert states
+        acts_dtype = th.long if isinstance(self.action_space, spaces.Discrete) else th.float32
+        return (th.as_tensor(obs, dtype=th.float32, device=self.device),
+                th.as_tensor(self._expert_acts[index], device=self.device, dtype=acts_dtype))
+
+    @contextlib.contextmanager
+    def _bc_after_each_step(self):
+        """Within PPO.train, follow every optimizer step (one per PPO minibatch) by one BC step on
+        ``bc_batch_size`` expert pairs (paper Alg. 1: the BC loss is minimized alongside the RL cost)."""
+        optimizer = self.policy.optimizer
+        ppo_step = optimizer.step
+        losses: List[float] = []
+
+        def step_then_bc(*args, **kwargs):
+            result = ppo_step(*args, **kwargs)
+            obs, acts = self._expert_batch(self.bc_batch_size)
+            _, log_prob, _ = self.policy.evaluate_actions(obs, acts)
+            loss = -self.bc_coef * log_prob.mean()
+            optimizer.zero_grad()
+            loss.backward()
+            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+            ppo_step()
+            losses.append(loss.item())
+            return result
+
+        patched_before = "step" in vars(optimizer)
+        optimizer.step = step_then_bc
+        try:
+            yield losses
+        finally:
+            if patched_before:
+                optimizer.step = ppo_step
+            else:
+                del optimizer.step  # the optimizer class's method again
+
+    def train(self) -> None:
+        if self.bc_coef == 0:
+            super().train()
+            return
+        with self._bc_after_each_step() as losses:
+            super().train()
+        self.logger.record("train/bc_loss", float(np.mean(losses)) if losses else float("nan"))
+        self.logger.record("train/bc_steps", len(losses))
+
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+        continue_training = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+        # the share of steps within the expert's disagreement bound (+1 rewards) in this rollout
+        self.logger.record("rollout/dril_in_support", float((rollout_buffer.rewards > 0).mean()))
+        return continue_training
+
+    def _setup_learn(self, *args, **kwargs):
+        """PPO's set-up (logger included); the first ``learn`` then trains the ensemble (no env steps)."""
+        result = super()._setup_learn(*args, **kwargs)
+        if self.cost_threshold is None:
+            if self.reward_wrapper is None:
+                raise SLILInputError("DRIL needs an env and its demonstrations to learn: pass env= to DRIL.load")
+            self.train_ensemble()
+        return result
+
+    def learn(self: SelfDRIL, total_timesteps: int, callback=None, log_interval: int = 1,
+              tb_log_name: str = "DRIL", reset_num_timesteps: bool = True, progress_bar: bool = False) -> SelfDRIL:
+        return super().learn(total_timesteps=total_timesteps, callback=callback, log_interval=log_interval,
+                             tb_log_name=tb_log_name, reset_num_timesteps=reset_num_timesteps,
+                             progress_bar=progress_bar)
+
+
+LEARNER = DRIL
+
+
+def build(env, demonstrations=None, n_demonstrations=None, seed: int = 0, device="auto", **hyperparams) -> DRIL:
+    """DRIL with the task's ``slil.yml`` PPO settings (SLIL's own keys dropped), then ``hyperparams`` (DRIL's,
+    PPO's, ``n_envs``, ``normalize``)."""
+    kwargs, n_envs, normalize = ppo_settings(env_id_of(env), hyperparams)
+    policy = kwargs.pop("policy", "MlpPolicy")
+    return DRIL(policy, make_env(env, n_envs, normalize, seed), demonstrations=demonstrations,
+                n_demonstrations=n_demonstrations, seed=seed, device=device, **kwargs)
