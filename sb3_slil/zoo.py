@@ -1,11 +1,12 @@
-"""SLIL in RL-Zoo: the algorithm, its hyperparameter sampler and its default config file.
+"""SLIL and the PPO-based baselines in RL-Zoo: the algorithms, their hyperparameter samplers and default configs.
 
 Called by the import hook in ``sb3_slil_zoo_hook`` right after each RL-Zoo module below has executed:
 
-- ``rl_zoo3.utils`` — ``ALGOS["slil"] = SLIL`` (``--algo`` choices, ``enjoy``'s loader);
-- ``rl_zoo3.hyperparams_opt`` — ``HYPERPARAMS_SAMPLER["slil"]`` for ``-optimize``;
-- ``rl_zoo3.exp_manager`` — ``--algo slil`` without ``--conf-file`` reads this package's ``slil.yml`` rather
-  than a file inside RL-Zoo's own folder.
+- ``rl_zoo3.utils`` — ``ALGOS["slil"] = SLIL``, ``ALGOS["dril"] = DRIL``, ``ALGOS["kde"] = KDESLIL``
+  (``--algo`` choices, ``enjoy``'s loader);
+- ``rl_zoo3.hyperparams_opt`` — their ``HYPERPARAMS_SAMPLER`` entries for ``-optimize``;
+- ``rl_zoo3.exp_manager`` — ``--algo slil|dril|kde`` without ``--conf-file`` reads this package's config
+  (:data:`CONFIGS`) rather than a file inside RL-Zoo's own folder.
 """
 
 from __future__ import annotations
@@ -16,6 +17,17 @@ from typing import Any, Dict
 
 #: the RL-Zoo config shipped with the package (the repository's hyperparams/slil.yml links here)
 HYPERPARAMS = Path(__file__).resolve().parent / "data" / "hyperparams" / "slil.yml"
+
+#: RL-Zoo algo name -> (module, class) registered in ``rl_zoo3.utils.ALGOS``
+ALGORITHMS = {
+    "slil": ("sb3_slil.slil", "SLIL"),
+    "dril": ("sb3_slil.baselines.dril", "DRIL"),
+    "kde": ("sb3_slil.baselines.kde", "KDESLIL"),
+}
+
+#: RL-Zoo algo name -> its default config.  The KDE-density SLIL reads slil.yml itself: it takes every SLIL
+#: argument, and one file keeps the ablation on SLIL's exact settings.
+CONFIGS = {"slil": HYPERPARAMS, "dril": HYPERPARAMS.with_name("dril.yml"), "kde": HYPERPARAMS}
 
 
 def sample_slil_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
@@ -29,6 +41,26 @@ def sample_slil_params(trial, n_actions: int, n_envs: int, additional_args: dict
     return params
 
 
+def sample_dril_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
+    """PPO's sampler plus DRIL's own knobs: the clipping quantile and ``bc_coef``."""
+    from rl_zoo3.hyperparams_opt import sample_ppo_params
+
+    params = sample_ppo_params(trial, n_actions, n_envs, additional_args)
+    params["quantile"] = trial.suggest_categorical("quantile", [0.9, 0.95, 0.98, 0.99])
+    params["bc_coef"] = trial.suggest_float("bc_coef", 0.1, 10.0, log=True)
+    return params
+
+
+def sample_kde_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
+    """SLIL's sampler plus the KDE's bandwidth."""
+    params = sample_slil_params(trial, n_actions, n_envs, additional_args)
+    params["kde_bandwidth"] = trial.suggest_categorical("kde_bandwidth", [0.1, 0.25, 0.5, 1.0])
+    return params
+
+
+SAMPLERS = {"slil": sample_slil_params, "dril": sample_dril_params, "kde": sample_kde_params}
+
+
 def _patch_experiment_manager(module: ModuleType) -> None:
     manager = module.ExperimentManager
     if getattr(manager.__init__, "_sb3_slil", False):
@@ -37,21 +69,22 @@ def _patch_experiment_manager(module: ModuleType) -> None:
 
     def __init__(self, args, algo, env_id, *rest, **kwargs):
         original(self, args, algo, env_id, *rest, **kwargs)
-        if algo == "slil" and not getattr(args, "conf_file", None) and not kwargs.get("config"):
-            self.config = str(HYPERPARAMS)
+        if algo in CONFIGS and not getattr(args, "conf_file", None) and not kwargs.get("config"):
+            self.config = str(CONFIGS[algo])
 
     __init__._sb3_slil = True
     manager.__init__ = __init__
 
 
 def register(module: ModuleType) -> None:
-    """Register SLIL in the RL-Zoo module that was just imported."""
+    """Register SLIL and the PPO-based baselines in the RL-Zoo module that was just imported."""
+    from importlib import import_module
+
     name = module.__name__
     if name == "rl_zoo3.utils":
-        from sb3_slil.slil import SLIL
-
-        module.ALGOS["slil"] = SLIL
+        for algo, (module_name, class_name) in ALGORITHMS.items():
+            module.ALGOS[algo] = getattr(import_module(module_name), class_name)
     elif name == "rl_zoo3.hyperparams_opt":
-        module.HYPERPARAMS_SAMPLER["slil"] = sample_slil_params
+        module.HYPERPARAMS_SAMPLER.update(SAMPLERS)
     elif name == "rl_zoo3.exp_manager":
         _patch_experiment_manager(module)

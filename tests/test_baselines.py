@@ -216,3 +216,63 @@ def test_dril_reward_wrapper_sits_beneath_vecnormalize():
     learner = make_learner("dril", "sb3_slil/Reacher1-v0", n_demonstrations=2, device="cpu", **TINY["dril"])
     normalizer = learner.get_vec_normalize_env()
     assert normalizer is not None and isinstance(normalizer.venv, VecDRILReward)
+
+
+# ------------------------------------------------------------------------------------------------- RL-Zoo
+def test_dril_and_kde_are_registered_in_rl_zoo_on_import():
+    import subprocess
+    import sys
+
+    code = ("from rl_zoo3.utils import ALGOS\n"
+            "from rl_zoo3.hyperparams_opt import HYPERPARAMS_SAMPLER\n"
+            "print(ALGOS['dril'].__name__, ALGOS['kde'].__name__, 'dril' in HYPERPARAMS_SAMPLER,"
+            " 'kde' in HYPERPARAMS_SAMPLER)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip() == "DRIL KDESLIL True True", out.stderr[-2000:]
+
+
+def test_dril_yml_has_slil_s_ppo_settings_for_every_task():
+    """dril.yml repeats slil.yml's PPO settings (RL-Zoo reads one file per algo): they must not drift apart."""
+    import inspect
+    from pathlib import Path
+
+    from stable_baselines3 import PPO
+
+    from sb3_slil.baselines.common import ppo_settings
+    from sb3_slil.baselines.dril import DRIL
+    from sb3_slil.common.zoo_config import zoo_config
+    from sb3_slil.tasks import TASK_IDS
+    from sb3_slil.zoo import CONFIGS
+
+    assert (Path(__file__).resolve().parent.parent / "hyperparams" / "dril.yml").read_text() == \
+        CONFIGS["dril"].read_text()
+    own = set(inspect.signature(DRIL.__init__).parameters) - set(inspect.signature(PPO.__init__).parameters)
+    for env_id in TASK_IDS:
+        config = zoo_config(CONFIGS["dril"], env_id)
+        ppo_part = {k: v for k, v in config.algo_kwargs.items() if k not in own}
+        slil_ppo, n_envs, normalize = ppo_settings(env_id, {})
+        assert ppo_part == slil_ppo and config.n_envs == n_envs and config.normalize_kwargs == normalize, env_id
+        assert set(config.algo_kwargs) - set(ppo_part) <= own
+
+
+def test_rl_zoo_trains_dril_and_enjoys_it(tmp_path):
+    import subprocess
+    import sys
+
+    from sb3_slil.baselines.dril import DRIL
+    from sb3_slil.zoo import CONFIGS
+
+    logs = tmp_path / "logs"
+    train = subprocess.run(
+        [sys.executable, "-m", "rl_zoo3.train", "--algo", "dril", "--env", "CartPole-v1", "-n", "128", "-f",
+         str(logs), "--eval-freq", "-1", "-params", "n_envs:2", "n_steps:32", "n_demonstrations:2",
+         "ensemble_epochs:2", "policy_kwargs:dict(net_arch=[16])"],
+        capture_output=True, text=True, timeout=300)
+    assert train.returncode == 0, train.stdout[-2000:] + train.stderr[-2000:]
+    assert f"Loading hyperparameters from: {CONFIGS['dril']}" in train.stdout
+    model = DRIL.load(logs / "dril" / "CartPole-v1_1" / "CartPole-v1.zip", device="cpu")
+    assert model.num_timesteps == 128 and model.cost_threshold is not None
+    enjoy = subprocess.run(
+        [sys.executable, "-m", "rl_zoo3.enjoy", "--algo", "dril", "--env", "CartPole-v1", "-f", str(logs), "-n",
+         "20", "--no-render"], capture_output=True, text=True, timeout=300)
+    assert enjoy.returncode == 0, enjoy.stdout[-2000:] + enjoy.stderr[-2000:]

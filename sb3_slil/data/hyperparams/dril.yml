@@ -1,0 +1,73 @@
+# DRIL hyperparameters in RL-Zoo's format: python -m rl_zoo3.train --algo dril --env Walker2d-v4
+#
+# DRIL (Brantley et al. 2019, "Disagreement-Regularized Imitation Learning") is PPO on the ensemble's clipped
+# disagreement reward plus a BC step after every PPO minibatch step (sb3_slil.baselines.dril). The PPO settings
+# are SLIL's for each task (slil.yml without SLIL's own keys), so the two differ in the imitation signal only.
+# Every entry trains from the package's bundled demonstrations of that env. Observations are normalized for the
+# policy only (the ensemble reads raw states beneath VecNormalize); the reward is already +1 / -1.
+# n_ensemble, quantile, ensemble_lr, ensemble_batch_size, bc_batch_size: the paper's reference code;
+# ensemble_epochs: ours (see the module docstring).
+
+default: &dril-defaults
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
+  n_envs: 1
+  n_timesteps: !!float 1e6
+  n_steps: 512
+  batch_size: 64
+  n_epochs: 10
+  learning_rate: !!float 3e-4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  n_ensemble: 5
+  ensemble_epochs: 50
+  ensemble_lr: !!float 2.5e-4
+  ensemble_batch_size: 100
+  quantile: 0.98
+  continuous_cost: projected
+  bc_coef: 1.0
+  bc_batch_size: 100
+
+CartPole-v1:
+  <<: *dril-defaults
+  normalize: false
+  n_envs: 8
+  n_timesteps: !!float 1e5
+  n_steps: 32
+  batch_size: 256
+  n_epochs: 20
+  gamma: 0.98
+  gae_lambda: 0.8
+
+sb3_slil/Reacher1-v0: &dril-reacher
+  <<: *dril-defaults
+  n_envs: 4
+  n_timesteps: !!float 2e5
+  n_steps: 128
+
+sb3_slil/Reacher2-v0:
+  <<: *dril-reacher
+
+sb3_slil/Reacher4-v0:
+  <<: *dril-reacher
+
+Hopper-v4:
+  <<: *dril-defaults
+
+Walker2d-v4:
+  <<: *dril-defaults
+
+HalfCheetah-v4:
+  <<: *dril-defaults
+
+sb3_slil/HalfCheetah2-v0:
+  <<: *dril-defaults
+
+Ant-v4:
+  <<: *dril-defaults
+
+Humanoid-v4:
+  <<: *dril-defaults
+  n_timesteps: !!float 2e6
