@@ -1,7 +1,8 @@
 """One runner for every benchmark: the cells of an experiment, resumable, on a process pool or a Ray cluster.
 
     python benchmarks/sweep.py EXPERIMENT [--backend process|ray] [--address ADDR] [--workers N]
-                               [--shard I/N] [--set KEY=VALUE ...] [--dry-run] [--report-only]
+                               [--shard I/N] [--only FIELD=VALUE[,VALUE...] ...] [--set KEY=VALUE ...]
+                               [--dry-run] [--report-only]
 
 Finished cells' rows go to ``benchmarks/results/<experiment>.csv`` (failed attempts, with their error line, to
 ``<experiment>.failures.csv``), each cell's rows in one atomic replace; a rerun skips the cells that the current
@@ -54,6 +55,31 @@ def _parse_override(text: str, experiment):
     return key, value
 
 
+#: cell fields ``--only`` selects by
+FILTER_FIELDS = ("task", "method", "n_demonstrations", "seed")
+
+
+def _field(cell, key: str) -> str:
+    value = getattr(cell, key)
+    return "all" if value is None else str(value)
+
+
+def _select(cells, texts):
+    """The cells whose fields take one of the values ``--only FIELD=V1,V2`` names (every ``--only`` must hold)."""
+    for text in texts:
+        key, sep, raw = text.partition("=")
+        if not sep or key not in FILTER_FIELDS or not raw:
+            raise _CliError(f"--only {text!r}: expected FIELD=VALUE[,VALUE...] with FIELD one of "
+                            f"{', '.join(FILTER_FIELDS)}")
+        values = set(raw.split(","))
+        selected = [cell for cell in cells if _field(cell, key) in values]
+        if not selected:
+            known = ", ".join(dict.fromkeys(_field(cell, key) for cell in cells))
+            raise _CliError(f"--only {text!r}: no cell left; {key} values here: {known}")
+        cells = selected
+    return cells
+
+
 def _apply(cells, overrides):
     """Overrides on every cell: ``timesteps`` and ``n_demonstrations`` replace those fields, others join the
     learner kwargs (and so the cell id)."""
@@ -80,6 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--address", default=None, help="Ray cluster address ('auto': the running cluster)")
     parser.add_argument("--workers", type=int, default=None, help="cells at once (default: all CPUs)")
     parser.add_argument("--shard", default=None, metavar="I/N", help="run only share I of N of the grid")
+    parser.add_argument("--only", action="append", default=[], metavar="FIELD=VALUE[,VALUE...]",
+                        help=f"run only the cells with one of these values (repeatable; FIELD: "
+                             f"{', '.join(FILTER_FIELDS)}; n_demonstrations 'all' for all demonstrations)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                         help="override on every cell (repeatable); timesteps / n_demonstrations, or a learner "
                              "argument (value read as JSON)")
@@ -101,7 +130,7 @@ def main(argv=None) -> int:
     try:
         experiment = experiments.get(args.experiment)
         overrides = [_parse_override(text, experiment) for text in args.overrides]
-        cells = _apply(experiment.grid(), overrides)
+        cells = _select(_apply(experiment.grid(), overrides), args.only)
         if args.shard:
             cells = shard(cells, *_parse_shard(args.shard))
     except (experiments.UnknownExperimentError, _CliError) as exc:

@@ -224,3 +224,124 @@ def test_every_ablation_name_is_a_runner_method():
         assert method_kwargs(name) == kwargs
     with pytest.raises(ValueError, match="unknown SLIL-family method 'bc'; known: bc_only, density_only, slil"):
         method_kwargs("bc")
+
+
+def test_density_and_pretrained_flows_grids_and_cell_ids_are_stable():
+    from sb3_slil.flows import VARIANTS
+    from sb3_slil.tasks import TASK_IDS
+
+    density = experiments.get("density").grid()
+    assert len(density) == 2 * 4 * 3 * 3 and len({c.id for c in density}) == len(density)
+    assert {c.method for c in density} == set(VARIANTS)
+    assert {c.task for c in density} == {"Hopper-v4", "Walker2d-v4"}
+    assert density[0].id == "Hopper-v4_dcnf_n4_s0_t0_iterations=2000_5361c6dd"
+    assert density[-1].id == "Walker2d-v4_softflow_n25_s2_t0_iterations=2000_60befdd7"
+    flows = experiments.get("pretrained_flows").grid()
+    assert [c.task for c in flows] == TASK_IDS and {c.n_demonstrations for c in flows} == {None}
+    assert flows[0].id == "CartPole-v1_dcnf_nall_s0_t0_iterations=2000_307ad07e"
+    assert experiments.get("density").work(density[0]) == 2000  # --dry-run counts flow iterations
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["density", "--set", "hiden_dims=[8]"], "a flow cell takes no argument 'hiden_dims'"),
+    (["pretrained_flows", "--set", "install=yes"], "install must be false, true or \"overwrite\""),
+    (["density", "--only", "task=Hopper"], "no cell left; task values here: Hopper-v4, Walker2d-v4"),
+    (["density", "--only", "colour=red"], "FIELD one of task, method, n_demonstrations, seed"),
+])
+def test_flow_experiments_refuse_bad_input_in_one_line(args, expected, capsys):
+    assert sweep.main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and expected in err
+
+
+def _copy_test_demonstrations(cache):
+    """The held-out trajectories this machine has regenerated already (else a cell regenerates them)."""
+    import shutil
+
+    from sb3_slil.common.paths import cache_dir
+
+    if (cache_dir() / "demonstrations").is_dir():
+        shutil.copytree(cache_dir() / "demonstrations", cache / "demonstrations")
+
+
+TINY_FLOW = ["--set", "iterations=3", "--set", "hidden_dims=[8]", "--set", "batch_size=64", "--set", "n_test=2",
+             "--set", "emd_points=100", "--set", "marginal_points=200"]
+
+
+def test_tiny_density_cell_runs_and_its_report_keeps_the_old_rows(tmp_path):
+    import shutil
+
+    from sb3_slil.metrics import FLOW_METRICS
+
+    _copy_test_demonstrations(tmp_path / "cache")
+    shutil.copy(BENCHMARKS / "results" / "density.csv", tmp_path / "density.csv")
+    old = _rows(tmp_path / "density.csv")
+    one = ["--only", "task=Hopper-v4", "--only", "method=dcnf", "--only", "n_demonstrations=4", "--only", "seed=0"]
+    assert _run(tmp_path, tmp_path / "cache", "density", *one, *TINY_FLOW, "--workers", "1") == 0
+    rows = _rows(tmp_path / "density.csv")
+    assert rows[:len(old)] == [{**r, **{k: "" for k in rows[0] if k not in r}} for r in old]  # kept as they were
+    (new,) = rows[len(old):]
+    assert new["task"] == "Hopper-v4" and new["package"] == "test-package" and new["iterations_run"] == "3"
+    for key in (*FLOW_METRICS, "test_states", "emd_points", "marginal_points"):
+        assert new[key] not in ("", None), key
+    assert new["emd_points"] == "100" and new["hidden_dims"] == "8" and new["test_trajectories"] == "2"
+    section = (tmp_path / "RESULTS.md").read_text()
+    assert "### Series 1: before the runner, 1000 iterations, state-wise validation" in section
+    assert "| Hopper-v4 | DCNF | -0.98 ± 0.51 | 4.68 ± 0.18 | 4.90 ± 0.10 | 4.98 ± 0.19 |" in section
+    assert "### Series 2: package `test-package`, 3 iterations, trajectory-wise validation" in section
+    assert (tmp_path / "density_fig9.png").is_file()
+    # a rerun finds the cell done (nothing run, nothing added)
+    assert _run(tmp_path, tmp_path / "cache", "density", *one, *TINY_FLOW, "--report-only") == 0
+    assert len(_rows(tmp_path / "density.csv")) == len(old) + 1
+
+
+def test_pretrained_flows_report_keeps_the_rows_from_before_the_runner(tmp_path):
+    import shutil
+
+    shutil.copy(BENCHMARKS / "results" / "pretrained_flows.csv", tmp_path / "pretrained_flows.csv")
+    assert sweep.main(["pretrained_flows", "--report-only", "--results-dir", str(tmp_path)]) == 0
+    section = (tmp_path / "RESULTS.md").read_text()
+    hopper = "| Hopper-v4 | bundled when made | 11 | 15315 | 2000 | 129.7 | 8.069 | 7.612 | 2.236 | 2.061 | 0.101"
+    assert hopper in section
+    assert "| Humanoid-v4 | bundled when made | 376 | 4304 | 2000 | 494.2 |" in section
+    from runner.store import ResultStore
+
+    assert ResultStore(tmp_path, "pretrained_flows").done_ids(None) == set()
+
+
+def test_pretrained_flow_cell_installs_only_when_asked_and_never_over_another_silently(tmp_path, monkeypatch):
+    from runner.experiments import pretrained_flows
+
+    import sb3_slil.flows.pretrained as pretrained
+
+    bundled = tmp_path / "data" / "CartPole-v1-dcnf.zip"
+    monkeypatch.setattr(pretrained, "pretrained_path", lambda env_id, n=None: bundled)
+    tiny = {"iterations": 2, "n_test": 2, "emd_points": 50, "marginal_points": 100}
+
+    def cell(install):
+        return Cell.make("pretrained_flows", "CartPole-v1", "dcnf", None, 0, 0, {**tiny, "install": install})
+
+    (row,) = pretrained_flows.run(cell(False), tmp_path / "a")
+    assert row["installed"] == "" and not bundled.exists() and row["iterations_run"] == 2
+    (row,) = pretrained_flows.run(cell(True), tmp_path / "b")
+    assert row["installed"] == str(bundled) and bundled.read_bytes() == (tmp_path / "b" / "flow.zip").read_bytes()
+    assert pretrained_flows.run(cell(True), tmp_path / "b")[0]["flow_sha256"] == row["flow_sha256"]  # resumed
+    bundled.write_bytes(b"another flow")
+    with pytest.raises(FileExistsError, match="install=true only adds a missing bundled flow"):
+        pretrained_flows.run(cell(True), tmp_path / "c")
+    assert not (tmp_path / "c" / "flow.zip").exists() and bundled.read_bytes() == b"another flow"  # refused first
+    pretrained_flows.run(cell("overwrite"), tmp_path / "b")
+    assert bundled.read_bytes() == (tmp_path / "b" / "flow.zip").read_bytes()
+
+
+def test_old_density_and_pretrained_commands_forward_to_the_sweep():
+    import density_experiments
+    import train_pretrained_flows
+
+    assert density_experiments.sweep_args(["--env", "Hopper-v4", "--seeds", "0", "1", "--iterations", "500",
+                                           "--threads", "2", "--report-only"]) == [
+        "density", "--only", "task=Hopper-v4", "--only", "seed=0,1", "--set", "iterations=500", "--report-only"]
+    assert train_pretrained_flows.sweep_args(["--env", "Hopper-v4", "--force"]) == [
+        "pretrained_flows", "--only", "task=Hopper-v4", "--set", "install=overwrite"]
+    # every task has its bundled flow here: nothing to train, the table is redrawn
+    assert train_pretrained_flows.sweep_args(["--env", "Hopper-v4"]) == ["pretrained_flows", "--report-only"]

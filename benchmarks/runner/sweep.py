@@ -97,14 +97,25 @@ def run_sweep(experiment, cells: Sequence[Cell], store: ResultStore, backend, wo
     return counts
 
 
+def row_cell(row: Dict[str, str]) -> Cell:
+    """The cell a runner row was made by (its fields are in the row's columns)."""
+    import json
+
+    demos = row.get("n_demonstrations")
+    return Cell.make(row["experiment"], row["task"], row["method"], int(demos) if demos else None,
+                     int(row["seed"]), int(row["timesteps"]), json.loads(row.get("overrides") or "{}"))
+
+
 def estimate_seconds(experiment, cell: Cell, finished: Sequence[Dict[str, str]]) -> float:
-    """CPU seconds ``cell`` should take: seconds per env step of finished cells of the same task and method
-    (their recorded ``wall_s`` over their budget; the fastest comparable measure otherwise), else the
+    """CPU seconds ``cell`` should take: seconds per unit of work (``experiment.work``: env steps by default) of
+    finished cells of the same task and method (their recorded ``wall_s`` over their work), else the
     experiment's ``seconds_per_step`` constant."""
-    rates = [float(r["wall_s"]) / int(r["timesteps"]) for r in finished
-             if r.get("task") == cell.task and r.get("method") == cell.method and r.get("wall_s") not in (None, "")
-             and int(r.get("timesteps") or 0) > 0 and float(r["wall_s"]) == float(r["wall_s"])]
+    rates = []
+    for r in finished:
+        if (r.get("cell_id") and r.get("task") == cell.task and r.get("method") == cell.method
+                and r.get("wall_s") not in (None, "") and float(r["wall_s"]) == float(r["wall_s"])):
+            work = experiment.work(row_cell(r))
+            if work > 0:
+                rates.append(float(r["wall_s"]) / work)
     rate = sum(rates) / len(rates) if rates else experiment.seconds_per_step
-    return rate * cell.timesteps
-
-
+    return rate * experiment.work(cell)

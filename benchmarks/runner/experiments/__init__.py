@@ -35,9 +35,11 @@ class Experiment:
         plots into ``results_dir``; ``rows`` are the CSV's rows (strings), every package version included.
     :param check_override: ``check_override(key, value)`` raises ``ValueError`` on an override ``--set`` must
         refuse (an unknown learner argument); None accepts all.
-    :param seconds_per_step: CPU seconds per env step for ``--dry-run``'s estimate before any cell of the
-        experiment has finished (later, finished cells' measured times are used).
+    :param seconds_per_step: CPU seconds per unit of a cell's work (see ``budget``) for ``--dry-run``'s estimate
+        before any cell of the experiment has finished (later, finished cells' measured times are used).
     :param description: one line for the list of experiments.
+    :param budget: ``budget(cell) -> float``, a cell's work in the unit ``seconds_per_step`` is counted in, for
+        an experiment whose cells take no env steps (a flow's training iterations); None: ``cell.timesteps``.
     """
 
     name: str
@@ -47,6 +49,11 @@ class Experiment:
     check_override: Optional[Callable[[str, Any], None]] = None
     seconds_per_step: float = 1e-3
     description: str = ""
+    budget: Optional[Callable[[Cell], float]] = None
+
+    def work(self, cell: Cell) -> float:
+        """``budget(cell)``, or the cell's env steps."""
+        return float(self.budget(cell) if self.budget is not None else cell.timesteps)
 
 
 _REGISTRY: Dict[str, Experiment] = {}

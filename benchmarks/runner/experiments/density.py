@@ -1,0 +1,205 @@
+"""``density``: the density experiments of "SLIL: Stabilized Likelihood-based Imitation Learning" (ICLR 2022
+submission on OpenReview, §5.2), test log-likelihood (Fig. 9) and latent EMD (Table 1), on the runner.
+
+A cell is (task, variant, n_trajectories, seed): for Hopper-v4 and Walker2d-v4, the first 4, 11, 18 or 25
+bundled training trajectories, a DCNF, CNF or SoftFlow (``method``; the package's DCNF defaults otherwise, 2000
+iterations, validation on whole held-out trajectories), seeds 0-2.  It is measured by
+``sb3_slil.metrics.evaluate_flow`` on 50 held-out expert trajectories (regenerated from the bundled expert, seed
+10000): mean test log-likelihood per state, the paper's Table 1 estimator (``latent_w1_sum``), the joint latent
+EMD and the per-dimension latent EMD (at 20000 points), with their floors.  Rows made before the runner (columns
+``env_id``/``variant``/``n_trajectories``, no ``cell_id``: 1000 iterations, state-wise validation) stay in
+``results/density.csv`` and in the report, as a series of their own.
+
+    python benchmarks/sweep.py density [--workers 2] [--only task=Hopper-v4] [--set iterations=1000]
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Dict, List
+
+from runner.cells import Cell
+from runner.experiments import Experiment
+
+TASKS, TRAJECTORIES, SEEDS = ("Hopper-v4", "Walker2d-v4"), (4, 11, 18, 25), (0, 1, 2)
+#: sb3_slil.flows.VARIANTS (not imported: experiment modules must import without torch; a test checks they agree)
+VARIANTS = ("dcnf", "cnf", "softflow")
+ITERATIONS = 2000
+LABELS = {"cnf": "CNF", "softflow": "SoftFlow", "dcnf": "DCNF"}
+#: paper, Table 1: latent EMD for 4/11/18/25 trajectories
+PAPER_EMD = {
+    ("Hopper-v4", "cnf"): (13.73, 2.69, 12.09, 11.95), ("Hopper-v4", "softflow"): (1.88, 1.42, 0.94, 0.68),
+    ("Hopper-v4", "dcnf"): (0.63, 0.52, 0.49, 0.49), ("Walker2d-v4", "cnf"): (3.22, 3.72, 3.73, 2.85),
+    ("Walker2d-v4", "softflow"): (2.04, 1.53, 1.10, 1.02), ("Walker2d-v4", "dcnf"): (1.44, 0.80, 0.80, 0.64),
+}
+
+
+def grid() -> List[Cell]:
+    # seed-major, as the script before the runner ran them: every setting has one seed early in a sweep
+    return [Cell.make("density", task, variant, n, seed, 0, {"iterations": ITERATIONS})
+            for task in TASKS for seed in SEEDS for n in TRAJECTORIES for variant in VARIANTS]
+
+
+def run(cell: Cell, workdir: Path) -> List[Dict]:
+    from runner.flow_cells import evaluation_row, fitted_flow, split_overrides
+
+    iterations, flow_kwargs, fit_kwargs, evaluation = split_overrides(cell, ITERATIONS)
+
+    def fit():
+        from sb3_slil.experts.demonstrations import load_demonstrations
+        from sb3_slil.flows import DCNF
+        from sb3_slil.metrics import trajectory_groups, trajectory_states
+
+        trajectories = load_demonstrations(cell.task, "train", cell.n_demonstrations)
+        train = trajectory_states(trajectories, include_last=True)
+        flow = DCNF(train.shape[1], variant=cell.method, seed=cell.seed, device="cpu", env_id=cell.task,
+                    **flow_kwargs)
+        flow.fit(train, n_iterations=iterations, progress_bar=False,
+                 groups=trajectory_groups(trajectories, include_last=True), **fit_kwargs)
+        return flow, {"train_states": len(train)}
+
+    flow, info = fitted_flow(workdir, fit)
+    return [evaluation_row(flow, info, cell, iterations, evaluation, workdir)]
+
+
+def check_override(key, value) -> None:
+    from runner.flow_cells import check_flow_override
+
+    check_flow_override(key, value)
+
+
+def budget(cell: Cell) -> float:
+    """A cell's work for ``--dry-run``: its flow's training iterations (the evaluation scales with them)."""
+    return float(cell.kwargs.get("iterations", ITERATIONS))
+
+
+def _normalized(rows: List[Dict[str, str]]) -> List[Dict[str, str]]:
+    """Old rows (``env_id``, ``variant``, ``n_trajectories``) and runner rows (``task``, ``method``,
+    ``n_demonstrations``) in one shape, each with its ``series``: the settings its numbers belong to."""
+    out = []
+    for r in rows:
+        if r.get("cell_id"):
+            overrides = {k: v for k, v in json.loads(r.get("overrides") or "{}").items() if k != "iterations"}
+            series = f"package `{r['package']}`, {r['iterations']} iterations, {r['validation_split']}-wise " \
+                     "validation" + (f", overrides {json.dumps(overrides, sort_keys=True)}" if overrides else "")
+            out.append({**r, "env_id": r["task"], "variant": r["method"], "n_trajectories": r["n_demonstrations"],
+                        "series": series})
+        else:
+            split = r.get("validation_split") or "state"
+            out.append({**r, "series": f"before the runner, {r['iterations']} iterations, {split}-wise "
+                                       "validation"})
+    return out
+
+
+def _stats(rows, env_id, variant, key):
+    import numpy as np
+
+    means, stds = [], []
+    for n in TRAJECTORIES:
+        values = [float(r[key]) for r in rows if r["env_id"] == env_id and r["variant"] == variant
+                  and int(r["n_trajectories"]) == n and r.get(key) not in (None, "")]
+        means.append(np.mean(values) if values else np.nan)
+        stds.append(np.std(values) if values else np.nan)
+    return np.array(means), np.array(stds)
+
+
+def _table(rows, envs, key: str, digits: int, paper=None) -> List[str]:
+    """A markdown table of mean ± std over seeds of ``key``, one row per (task, variant), optionally '/ paper'."""
+    import numpy as np
+
+    lines = ["| task | variant | " + " | ".join(f"{n} traj." for n in TRAJECTORIES) + " |",
+             "|---|---|" + "---:|" * len(TRAJECTORIES)]
+    for env_id in envs:
+        for variant in VARIANTS:
+            mean, std = _stats(rows, env_id, variant, key)
+            cells = ["—" if np.isnan(m) else f"{m:.{digits}f} ± {s:.{digits}f}"
+                     for m, s in zip(mean, std, strict=True)]
+            if paper is not None:
+                cells = [f"{c} / {p}" for c, p in zip(cells, paper[(env_id, variant)], strict=True)]
+            lines.append(f"| {env_id} | {LABELS[variant]} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _series_tables(rows, envs) -> List[str]:
+    lines = [f"Test log-likelihood of held-out expert states (Fig. 9), mean ± std over seeds "
+             f"{', '.join(map(str, sorted({int(r['seed']) for r in rows})))}:", "",
+             *_table(rows, envs, "test_log_prob", 2)]
+    if any(r.get("latent_w1_sum") not in (None, "") for r in rows):
+        lines += ["", "Table 1 estimator: sum over latent dimensions of the 1-D W1 to N(0, 1), 2000 points, ours "
+                  "(mean ± std) / paper:", "", *_table(rows, envs, "latent_w1_sum", 2, PAPER_EMD)]
+    else:
+        lines += ["", "Table 1 estimator (`latent_w1_sum`): not in these rows (they predate it; the runner's rows "
+                  "have it). For the bundled Hopper and Walker2d flows it is measured in the "
+                  "\"Table 1 estimator on the bundled flows\" section."]
+    lines += ["", "Joint latent EMD to N(0, I), 2000 points a side, ours (mean ± std) / paper:", "",
+              *_table(rows, envs, "latent_emd", 2, PAPER_EMD),
+              "", "Per-dimension latent EMD (mean over dimensions of the exact 1-D EMD to N(0, 1), 20000 points):",
+              "", *_table(rows, envs, "marginal_latent_emd", 3)]
+    return lines
+
+
+def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from common import write_section
+
+    from sb3_slil.metrics import gaussian_emd_floor, marginal_w1_sum_floor
+
+    rows = _normalized(rows)
+    envs = [e for e in TASKS if any(r["env_id"] == e for r in rows)]
+    if not envs:
+        return
+    series = list(dict.fromkeys(r["series"] for r in rows))
+    fig, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 3.8), squeeze=False)
+    for ax, env_id in zip(axes[0], envs, strict=True):
+        for k, name in enumerate(series):
+            subset = [r for r in rows if r["series"] == name]
+            for c, variant in enumerate(VARIANTS):
+                mean, std = _stats(subset, env_id, variant, "test_log_prob")
+                label = LABELS[variant] + (f" ({k + 1})" if len(series) > 1 else "")
+                ax.errorbar(TRAJECTORIES, mean, yerr=std, marker="o", capsize=3, label=label, color=f"C{c}",
+                            ls=("-", "--", ":", "-.")[k % 4])
+        ax.set(title=env_id, xlabel="number of training trajectories", ylabel="test log-likelihood (nats/state)")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(Path(results_dir) / "density_fig9.png", dpi=120)
+
+    lines = ["![test log-likelihood](density_fig9.png)", ""]
+    if len(series) > 1:
+        lines += ["Rows of different settings are not averaged together: each series below has its own tables "
+                  "(in the plot, series k is the k-th line style: " + "; ".join(
+                      f"{k + 1}: {name}" for k, name in enumerate(series)) + ").", ""]
+    for k, name in enumerate(series):
+        subset = [r for r in rows if r["series"] == name]
+        lines += [f"### Series {k + 1}: {name}" if len(series) > 1 else f"All rows: {name}.", ""]
+        lines += _series_tables(subset, [e for e in envs if any(r["env_id"] == e for r in subset)]) + [""]
+    dims = {e: 11 if e.startswith("Hopper") else 17 for e in envs}
+    floors = {e: gaussian_emd_floor(dims[e]) for e in envs}
+    w1_floors = {e: marginal_w1_sum_floor(dims[e]) for e in envs}
+    lines += ["**Which estimator is the paper's.** Table 1 cites Ling & Okada's EMD-L1, a distance between "
+              "histograms; for one-dimensional histograms EMD-L1 is the L1 distance between cumulative sums, the "
+              "1-D W1. Summed over latent dimensions at 2000 points, a perfect flow scores "
+              + ", ".join(f"{e} {w1_floors[e]:.2f}" for e in envs) + " (`marginal_w1_sum_floor`), at the "
+              "level of the paper's DCNF plateau (Hopper 0.49, Walker2d 0.64) — so the Table 1 estimator "
+              "(`latent_w1_sum`) is the one to compare with the paper. The joint point-cloud EMD cannot be: its "
+              "floor (two independent 2000-point N(0, I) samples) is "
+              + ", ".join(f"{e} {f:.2f}" for e, f in floors.items()) + ", above the paper's DCNF numbers. "
+              "The mean per-dimension EMD at 20000 points is the same quantity as the Table 1 estimator, divided "
+              "by the dimension and with a 3x lower floor (about 0.013); it is kept as the low-noise view."]
+    lines += ["", "Each run: the first N bundled training trajectories, the package's DCNF defaults (batch 512; "
+              "iterations as each series says), the variant's noise only differing; 50 held-out trajectories; "
+              "all numbers from `sb3_slil.metrics.evaluate_flow`, EMD on 2000 points a side (exact, POT). Rows "
+              "come from `python benchmarks/sweep.py density` (resumable; `--report-only` redraws this section); "
+              "rows made earlier by `python benchmarks/density_experiments.py` before the runner are kept and "
+              "shown as their own series. Raw rows: `benchmarks/results/density.csv`."]
+    write_section("density", "Expert state density: Fig. 9 and Table 1 (DCNF issue)", lines,
+                  path=Path(results_dir) / "RESULTS.md")
+
+
+EXPERIMENTS = [Experiment("density", grid, run, report, check_override, seconds_per_step=0.1,
+                          description="Fig. 9 / Table 1: DCNF, CNF, SoftFlow on Hopper and Walker2d, 4-25 "
+                                      "trajectories, 3 seeds", budget=budget)]
