@@ -2,10 +2,10 @@
 
 Called by the import hook in ``sb3_slil_zoo_hook`` right after each RL-Zoo module below has executed:
 
-- ``rl_zoo3.utils`` — ``ALGOS["slil"] = SLIL``, ``ALGOS["dril"] = DRIL``, ``ALGOS["kde"] = KDESLIL``
-  (``--algo`` choices, ``enjoy``'s loader);
+- ``rl_zoo3.utils`` — ``ALGOS["slil"] = SLIL``, ``ALGOS["dril"] = DRIL``, ``ALGOS["kde"] = KDESLIL``,
+  ``ALGOS["pwil_ppo"] = PWILPPO`` (:data:`ALGORITHMS`; ``--algo`` choices, ``enjoy``'s loader);
 - ``rl_zoo3.hyperparams_opt`` — their ``HYPERPARAMS_SAMPLER`` entries for ``-optimize``;
-- ``rl_zoo3.exp_manager`` — ``--algo slil|dril|kde`` without ``--conf-file`` reads this package's config
+- ``rl_zoo3.exp_manager`` — ``--algo slil|dril|kde|pwil_ppo`` without ``--conf-file`` reads this package's config
   (:data:`CONFIGS`) rather than a file inside RL-Zoo's own folder.
 """
 
@@ -23,11 +23,13 @@ ALGORITHMS = {
     "slil": ("sb3_slil.slil", "SLIL"),
     "dril": ("sb3_slil.baselines.dril", "DRIL"),
     "kde": ("sb3_slil.baselines.kde", "KDESLIL"),
+    "pwil_ppo": ("sb3_slil.baselines.pwil", "PWILPPO"),
 }
 
 #: RL-Zoo algo name -> its default config.  The KDE-density SLIL reads slil.yml itself: it takes every SLIL
 #: argument, and one file keeps the ablation on SLIL's exact settings.
-CONFIGS = {"slil": HYPERPARAMS, "dril": HYPERPARAMS.with_name("dril.yml"), "kde": HYPERPARAMS}
+CONFIGS = {"slil": HYPERPARAMS, "dril": HYPERPARAMS.with_name("dril.yml"), "kde": HYPERPARAMS,
+           "pwil_ppo": HYPERPARAMS.with_name("pwil_ppo.yml")}
 
 
 def sample_slil_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
@@ -58,7 +60,17 @@ def sample_kde_params(trial, n_actions: int, n_envs: int, additional_args: dict)
     return params
 
 
-SAMPLERS = {"slil": sample_slil_params, "dril": sample_dril_params, "kde": sample_kde_params}
+def sample_pwil_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
+    """PPO's sampler plus PWIL's β (α only scales the reward)."""
+    from rl_zoo3.hyperparams_opt import sample_ppo_params
+
+    params = sample_ppo_params(trial, n_actions, n_envs, additional_args)
+    params["beta"] = trial.suggest_categorical("beta", [1.0, 2.5, 5.0, 10.0])
+    return params
+
+
+SAMPLERS = {"slil": sample_slil_params, "dril": sample_dril_params, "kde": sample_kde_params,
+            "pwil_ppo": sample_pwil_params}
 
 
 def _patch_experiment_manager(module: ModuleType) -> None:

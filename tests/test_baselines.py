@@ -16,6 +16,8 @@ TINY = {
     "gail": dict(PPO_TINY, demo_batch_size=64, n_disc_updates_per_round=2),
     "kde": dict(PPO_TINY, lambda_gate=1),
     "dril": dict(PPO_TINY, ensemble_epochs=3),
+    "pwil_ppo": PPO_TINY,
+    "pwil": dict(policy_kwargs={"net_arch": [16]}, learning_starts=64, buffer_size=1000, batch_size=64),
 }
 TASKS = ("CartPole-v1", "sb3_slil/Reacher1-v0")
 
@@ -45,7 +47,7 @@ def test_unknown_method_lists_the_known_ones():
     assert "\n" not in str(info.value)
 
 
-@pytest.mark.parametrize("method", ["bc", "slil", "gail", "kde", "dril"])
+@pytest.mark.parametrize("method", ["bc", "slil", "gail", "kde", "dril", "pwil_ppo"])
 def test_demonstrations_of_another_env_are_refused(method):
     reacher = load_demonstrations("sb3_slil/Reacher1-v0", n=1)
     with pytest.raises(SLILInputError, match=r"shape \(8,\).*\(4,\)"):
@@ -218,21 +220,92 @@ def test_dril_reward_wrapper_sits_beneath_vecnormalize():
     assert normalizer is not None and isinstance(normalizer.venv, VecDRILReward)
 
 
+# ------------------------------------------------------------------------------------------------- pwil
+@pytest.mark.parametrize("method, env_id", [("pwil_ppo", "CartPole-v1"), ("pwil_ppo", "Hopper-v4"),
+                                            ("pwil", "sb3_slil/Reacher1-v0")])
+def test_pwil_round_trip(method, env_id, tmp_path):
+    learner, _ = _round_trip(method, env_id, tmp_path, steps=256)
+    assert learner.num_timesteps == 256
+
+
+def test_pwil_with_sac_refuses_discrete_actions():
+    with pytest.raises(SLILInputError, match="needs Box actions.*use pwil_ppo"):
+        make_learner("pwil", "CartPole-v1", device="cpu", **TINY["pwil"])
+
+
+def _greedy_reference(atoms, weights, x, mass):
+    """The coupling step of the paper's Alg. 1, one nearest atom at a time."""
+    cost = 0.0
+    while mass > 1e-15 and weights.max() > 1e-15:
+        d = np.where(weights > 1e-15, np.linalg.norm(atoms - x, axis=1), np.inf)
+        j = int(np.argmin(d))
+        moved = min(mass, weights[j])
+        cost, mass, weights[j] = cost + moved * d[j], mass - moved, weights[j] - moved
+    return cost if mass <= 1e-12 else np.inf
+
+
+def test_pwil_coupling_spends_each_expert_atom_once_per_episode():
+    from sb3_slil.baselines.pwil import PWILRewarder
+
+    rng = np.random.default_rng(0)
+    atoms = rng.normal(size=(7, 3))
+    rewarder = PWILRewarder(atoms, horizon=5)
+    weights = np.full(7, 1 / 7)
+    for _ in range(5):  # an episode of T steps uses up exactly the expert's weight, never an atom's twice
+        x = rng.normal(size=3)
+        expected = _greedy_reference(atoms, weights, x, 1 / 5)
+        assert rewarder.cost(x) == pytest.approx(expected)
+        np.testing.assert_allclose(rewarder.weights, weights, atol=1e-12)
+        assert (rewarder.weights >= 0).all() and (rewarder.weights <= 1 / 7 + 1e-15).all()
+    assert rewarder.weights.sum() == pytest.approx(0, abs=1e-12)
+    assert rewarder.reward(atoms[0]) == 0.0  # a step beyond T has nothing left to couple to
+    rewarder.reset()
+    np.testing.assert_allclose(rewarder.weights, 1 / 7)
+
+
+def test_pwil_reward_falls_with_distance_from_the_expert():
+    from sb3_slil.baselines.pwil import PWILRewarder
+
+    atoms = np.random.default_rng(1).normal(size=(1000, 4))
+    rewards = []
+    for distance in (0.0, 0.1, 0.5, 1.0, 3.0):
+        rewarder = PWILRewarder(atoms, horizon=1000)
+        rewards.append(rewarder.reward(atoms[0] + distance))
+    assert rewards[0] == pytest.approx(5.0) and all(a > b for a, b in zip(rewards, rewards[1:], strict=False))
+
+
+def test_pwil_rewarders_restart_at_each_env_s_episode_end():
+    learner = make_learner("pwil_ppo", "CartPole-v1", n_demonstrations=2, device="cpu", **TINY["pwil_ppo"])
+    wrapper = learner.reward_wrapper
+    venv = learner.env
+    venv.reset()
+    spent = []
+    for _ in range(300):
+        _, _, dones, infos = venv.step(np.array([venv.action_space.sample()]))
+        spent.append(1 - wrapper.rewarders[0].weights.sum())
+        if dones[0]:
+            assert spent[-1] == pytest.approx(0, abs=1e-9)  # restored for the next episode
+            assert "original_env_rew" in infos[0]
+    assert max(spent) > 0
+
+
 # ------------------------------------------------------------------------------------------------- RL-Zoo
-def test_dril_and_kde_are_registered_in_rl_zoo_on_import():
+def test_ppo_based_baselines_are_registered_in_rl_zoo_on_import():
     import subprocess
     import sys
 
     code = ("from rl_zoo3.utils import ALGOS\n"
             "from rl_zoo3.hyperparams_opt import HYPERPARAMS_SAMPLER\n"
-            "print(ALGOS['dril'].__name__, ALGOS['kde'].__name__, 'dril' in HYPERPARAMS_SAMPLER,"
-            " 'kde' in HYPERPARAMS_SAMPLER)\n")
+            "names = ('dril', 'kde', 'pwil_ppo')\n"
+            "print(*(ALGOS[n].__name__ for n in names), all(n in HYPERPARAMS_SAMPLER for n in names))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.stdout.strip() == "DRIL KDESLIL True True", out.stderr[-2000:]
+    assert out.stdout.strip() == "DRIL KDESLIL PWILPPO True", out.stderr[-2000:]
 
 
-def test_dril_yml_has_slil_s_ppo_settings_for_every_task():
-    """dril.yml repeats slil.yml's PPO settings (RL-Zoo reads one file per algo): they must not drift apart."""
+@pytest.mark.parametrize("algo", ["dril", "pwil_ppo"])
+def test_baseline_yml_has_slil_s_ppo_settings_for_every_task(algo):
+    """dril.yml and pwil_ppo.yml repeat slil.yml's PPO settings (RL-Zoo reads one file per algo): they must not
+    drift apart, and their other keys must be the algorithm's own arguments."""
     import inspect
     from pathlib import Path
 
@@ -240,15 +313,17 @@ def test_dril_yml_has_slil_s_ppo_settings_for_every_task():
 
     from sb3_slil.baselines.common import ppo_settings
     from sb3_slil.baselines.dril import DRIL
+    from sb3_slil.baselines.pwil import _PWILSetup
     from sb3_slil.common.zoo_config import zoo_config
     from sb3_slil.tasks import TASK_IDS
     from sb3_slil.zoo import CONFIGS
 
-    assert (Path(__file__).resolve().parent.parent / "hyperparams" / "dril.yml").read_text() == \
-        CONFIGS["dril"].read_text()
-    own = set(inspect.signature(DRIL.__init__).parameters) - set(inspect.signature(PPO.__init__).parameters)
+    assert (Path(__file__).resolve().parent.parent / "hyperparams" / f"{algo}.yml").read_text() == \
+        CONFIGS[algo].read_text()
+    init = {"dril": DRIL.__init__, "pwil_ppo": _PWILSetup.__init__}[algo]  # PWIL's own arguments
+    own = set(inspect.signature(init).parameters) - set(inspect.signature(PPO.__init__).parameters)
     for env_id in TASK_IDS:
-        config = zoo_config(CONFIGS["dril"], env_id)
+        config = zoo_config(CONFIGS[algo], env_id)
         ppo_part = {k: v for k, v in config.algo_kwargs.items() if k not in own}
         slil_ppo, n_envs, normalize = ppo_settings(env_id, {})
         assert ppo_part == slil_ppo and config.n_envs == n_envs and config.normalize_kwargs == normalize, env_id

@@ -10,9 +10,11 @@ algorithm classes; BC and GAIL are ``imitation``'s, wrapped.  One module a metho
 - ``bc`` — :mod:`sb3_slil.baselines.bc` (``imitation`` BC with the paper's 70/30 protocol);
 - ``gail`` — :mod:`sb3_slil.baselines.gail` (``imitation`` GAIL, SB3 PPO generator);
 - ``kde`` — :mod:`sb3_slil.baselines.kde` (SLIL with ``imitation``'s KDE state density for the DCNF);
-- ``dril`` — :mod:`sb3_slil.baselines.dril` (Brantley et al. 2019).
+- ``dril`` — :mod:`sb3_slil.baselines.dril` (Brantley et al. 2019);
+- ``pwil`` — :mod:`sb3_slil.baselines.pwil` (Dadashi et al. 2020) with SAC, the stand-in for the paper's D4PG
+  (Box actions only); ``pwil_ppo`` — the same reward with PPO on SLIL's PPO settings (our comparison setting).
 
-PWIL and GPRIL are not built yet; asking for them names what is.
+GPRIL is not built yet; asking for it names what is.
 """
 
 from __future__ import annotations
@@ -23,21 +25,24 @@ from typing import Any, Optional, Union
 
 from sb3_slil.common.errors import SLILInputError
 
-#: method name -> module whose ``build(env, demonstrations, n_demonstrations, seed, device, **hyperparams)``
-#: makes its learner and whose ``LEARNER`` class loads it again
+#: method name -> (module, its function ``f(env, demonstrations, n_demonstrations, seed, device,
+#: **hyperparams)`` that makes the learner, the learner's class whose ``load`` reads it again)
 METHODS = {
-    "slil": "sb3_slil.baselines.slil",
-    "bc": "sb3_slil.baselines.bc",
-    "gail": "sb3_slil.baselines.gail",
-    "kde": "sb3_slil.baselines.kde",
-    "dril": "sb3_slil.baselines.dril",
+    "slil": ("sb3_slil.baselines.slil", "build", "SLIL"),
+    "bc": ("sb3_slil.baselines.bc", "build", "BCLearner"),
+    "gail": ("sb3_slil.baselines.gail", "build", "GAILLearner"),
+    "kde": ("sb3_slil.baselines.kde", "build", "KDESLIL"),
+    "dril": ("sb3_slil.baselines.dril", "build", "DRIL"),
+    "pwil": ("sb3_slil.baselines.pwil", "build", "PWILSAC"),
+    "pwil_ppo": ("sb3_slil.baselines.pwil", "build_ppo", "PWILPPO"),
 }
 
 
-def _module(method: Any):
+def _entry(method: Any, which: int):
     if not isinstance(method, str) or method not in METHODS:
         raise SLILInputError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
-    return import_module(METHODS[method])
+    module, builder, learner = METHODS[method]
+    return getattr(import_module(module), (builder, learner)[which])
 
 
 def make_learner(method: str, env, demonstrations=None, n_demonstrations: Optional[int] = None, seed: int = 0,
@@ -56,13 +61,14 @@ def make_learner(method: str, env, demonstrations=None, n_demonstrations: Option
         ``slil.yml`` PPO settings, which these override.
     :raises SLILInputError: an unknown method (naming the known ones), demonstrations of another env.
     """
-    return _module(method).build(env, demonstrations=demonstrations, n_demonstrations=n_demonstrations,
-                                 seed=seed, device=device, **hyperparams)
+    return _entry(method, 0)(env, demonstrations=demonstrations, n_demonstrations=n_demonstrations, seed=seed,
+                             device=device, **hyperparams)
 
 
 def load_learner(method: str, path: Union[str, Path], env=None, device: Union[str, Any] = "auto", **kwargs):
-    """Load what ``make_learner(method, ...).save(path)`` wrote (``LEARNER.load(path, env, device, ...)``)."""
-    return _module(method).LEARNER.load(path, env=env, device=device, **kwargs)
+    """Load what ``make_learner(method, ...).save(path)`` wrote (the learner class's ``load(path, env, device,
+    ...)``)."""
+    return _entry(method, 1).load(path, env=env, device=device, **kwargs)
 
 
 __all__ = ["METHODS", "make_learner", "load_learner"]

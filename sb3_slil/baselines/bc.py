@@ -203,8 +203,6 @@ def _subset(transitions, index: np.ndarray):
                              dones=transitions.dones[index])
 
 
-LEARNER = BCLearner
-
 
 def build(env, demonstrations=None, n_demonstrations=None, seed: int = 0, device="auto", **hyperparams):
     """A :class:`BCLearner` (``hyperparams``: its keyword arguments)."""

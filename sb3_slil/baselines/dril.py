@@ -355,8 +355,6 @@ class DRIL(PPO):
                              progress_bar=progress_bar)
 
 
-LEARNER = DRIL
-
 
 def build(env, demonstrations=None, n_demonstrations=None, seed: int = 0, device="auto", **hyperparams) -> DRIL:
     """DRIL with the task's ``slil.yml`` PPO settings (SLIL's own keys dropped), then ``hyperparams`` (DRIL's,

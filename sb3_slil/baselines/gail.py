@@ -209,8 +209,6 @@ class GAILLearner:
         return learner
 
 
-LEARNER = GAILLearner
-
 
 def build(env, demonstrations=None, n_demonstrations=None, seed: int = 0, device="auto", **hyperparams):
     """A :class:`GAILLearner` (``hyperparams``: its keyword arguments and the generator's PPO ones)."""

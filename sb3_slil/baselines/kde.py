@@ -143,8 +143,6 @@ class KDESLIL(SLIL):
         super()._install_reward(env, flow)
 
 
-LEARNER = KDESLIL
-
 
 def build(env, demonstrations=None, n_demonstrations=None, seed: int = 0, device="auto", **hyperparams) -> KDESLIL:
     """A :class:`KDESLIL` with the task's ``slil.yml`` entry, then ``hyperparams`` (SLIL's, PPO's,

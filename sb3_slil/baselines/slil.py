@@ -8,8 +8,6 @@ from sb3_slil.baselines.common import make_env, ppo_settings
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.slil import SLIL
 
-LEARNER = SLIL
-
 
 def build(env, demonstrations=None, n_demonstrations=None, seed: int = 0, device="auto", **hyperparams) -> SLIL:
     """SLIL with the task's ``slil.yml`` entry, then ``hyperparams`` (any SLIL or PPO argument, ``n_envs`` and
