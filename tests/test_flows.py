@@ -431,3 +431,36 @@ def test_validation_holds_out_whole_trajectories(monkeypatch):
     with pytest.warns(UserWarning, match="single trajectory"):
         DCNF(3, hidden_dims=(4,), device="cpu").fit(states, n_iterations=2, progress_bar=False,
                                                      groups=np.zeros(400))
+
+
+def test_evaluate_flow_equals_the_metrics_one_by_one():
+    """evaluate_flow gives exactly what the benchmarks computed by hand, each metric on its own."""
+    from imitation.data.types import Trajectory
+
+    from sb3_slil import metrics
+
+    flow = DCNF(3, hidden_dims=(8,), seed=0, device="cpu").fit(_ring(300), n_iterations=3, batch_size=64,
+                                                                progress_bar=False)
+    test = _ring(250, seed=1).astype(np.float32)
+    result = metrics.evaluate_flow(flow, test, n_points=100, seed=2, marginal_points=200)
+    assert list(result) == ["test_states", "emd_points", "marginal_points", *metrics.FLOW_METRICS]
+    by_hand = {
+        "test_states": 250, "emd_points": 100, "marginal_points": 200,
+        "test_log_prob": metrics.test_log_likelihood(flow, test),
+        "latent_w1_sum": metrics.latent_marginal_w1_sum(flow, test, 100, seed=2),
+        "latent_w1_sum_floor": metrics.marginal_w1_sum_floor(3, 100),
+        "latent_emd": metrics.latent_emd(flow, test, 100, seed=2),
+        "gaussian_emd_floor": metrics.gaussian_emd_floor(3, 100),
+        "marginal_latent_emd": metrics.marginal_latent_emd(flow, test, 200, seed=2),
+    }
+    assert result == by_hand
+    # trajectories: their states, final observations included (as the benchmarks stacked them)
+    trajectories = [Trajectory(obs=test[:100], acts=np.zeros(99), infos=None, terminal=True),
+                    Trajectory(obs=test[100:], acts=np.zeros(149), infos=None, terminal=True)]
+    assert metrics.evaluate_flow(flow, trajectories, n_points=100, seed=2, marginal_points=200) == by_hand
+    assert metrics.evaluate_flow(flow, test, 100, 2, 200, metrics=["latent_emd"]) == {
+        "test_states": 250, "emd_points": 100, "marginal_points": 200, "latent_emd": by_hand["latent_emd"]}
+    with pytest.raises(ValueError, match="unknown flow metric"):
+        metrics.evaluate_flow(flow, test, metrics=["latent_emdd"])
+    with pytest.raises(SLILInputError, match="the flow is for 3-dimensional states"):
+        metrics.evaluate_flow(flow, test[:, :2])

@@ -192,7 +192,8 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
               "by the dimension and with a 3x lower floor (about 0.013); it is kept as the low-noise view."]
     lines += ["", "Each run: the first N bundled training trajectories, the package's DCNF defaults (batch 512; "
               "iterations as each series says), the variant's noise only differing; 50 held-out trajectories; "
-              "all numbers from `sb3_slil.metrics.evaluate_flow`, EMD on 2000 points a side (exact, POT). Rows "
+              "EMD on 2000 points a side (exact, POT); the runner's rows are measured by "
+              "`sb3_slil.metrics.evaluate_flow`, with the metric functions the earlier rows used. Rows "
               "come from `python benchmarks/sweep.py density` (resumable; `--report-only` redraws this section); "
               "rows made earlier by `python benchmarks/density_experiments.py` before the runner are kept and "
               "shown as their own series. Raw rows: `benchmarks/results/density.csv`."]
