@@ -28,8 +28,17 @@ def _observations(env_id, n=16):
     return np.stack([space.sample() for _ in range(n)]).astype(np.float32)
 
 
+def _demonstrations(method, env_id):
+    """Two bundled trajectories.  SLIL takes them as a list: with n_demonstrations=2 its default flow would be one
+    trained on those two (minutes), where a list leaves it the bundled pretrained flow."""
+    if method == "slil":
+        return {"demonstrations": load_demonstrations(env_id, n=2)}
+    return {"n_demonstrations": 2}
+
+
 def _round_trip(method, env_id, tmp_path, steps=128, **extra):
-    learner = make_learner(method, env_id, n_demonstrations=2, seed=0, device="cpu", **TINY[method], **extra)
+    learner = make_learner(method, env_id, seed=0, device="cpu", **_demonstrations(method, env_id), **TINY[method],
+                           **extra)
     assert learner.learn(steps) is learner
     path = tmp_path / f"{method}.zip"
     learner.save(path)
@@ -68,7 +77,8 @@ def test_slil_round_trip(env_id, tmp_path):
 
 
 def test_slil_takes_the_task_s_slil_yml_entry():
-    learner = make_learner("slil", "sb3_slil/Reacher1-v0", n_demonstrations=2, device="cpu",
+    env_id = "sb3_slil/Reacher1-v0"
+    learner = make_learner("slil", env_id, device="cpu", **_demonstrations("slil", env_id),
                            **{**PPO_TINY, "lambda_gate": 3})
     assert learner.lambda_gate == 3 and learner.get_vec_normalize_env() is not None  # slil.yml normalizes
 
