@@ -72,6 +72,7 @@ class PWILRewarder:
         self.atoms = np.asarray(atoms, dtype=np.float64)
         self.horizon, self.alpha, self.beta = positive_int(horizon, "horizon"), float(alpha), float(beta)
         self.reward_scale = self.beta * self.horizon / math.sqrt(self.atoms.shape[1])
+        self._squared_norms = np.einsum("ij,ij->i", self.atoms, self.atoms)
         self.reset()
 
     def reset(self) -> None:
@@ -82,30 +83,35 @@ class PWILRewarder:
         """Move the step's mass 1/T to the nearest atoms with weight left, consuming their weight; return the
         transport cost (inf once the expert's weight is used up: a step beyond T)."""
         mass = 1.0 / self.horizon
-        index = np.flatnonzero(self.weights > 1e-15)
-        if len(index) == 0:
+        x = np.asarray(x, dtype=np.float64)
+        active = self.weights > 1e-15
+        n_active = int(active.sum())
+        if n_active == 0:
             return float("inf")
-        distances = np.linalg.norm(self.atoms[index] - x, axis=1)
+        # ||e − x||² = ||e||² − 2 e·x + ||x||² for all atoms at once (one matrix-vector product: the bulk of a
+        # step's cost); used-up atoms are out of reach
+        distances = np.sqrt(np.maximum(self._squared_norms - 2.0 * (self.atoms @ x) + x @ x, 0.0))
+        distances[~active] = np.inf
         # usually about D/T of the nearest atoms carry the mass: a partial sort of a few more is enough
-        k = min(len(index), 2 * math.ceil(len(self.atoms) / self.horizon) + 2)
+        k = min(n_active, 2 * math.ceil(len(self.atoms) / self.horizon) + 2)
         while True:
-            nearest = np.argpartition(distances, k - 1)[:k] if k < len(index) else np.arange(len(index))
+            nearest = np.argpartition(distances, k - 1)[:k]
             nearest = nearest[np.argsort(distances[nearest], kind="stable")]
-            weights = self.weights[index[nearest]]
+            weights = self.weights[nearest]
             covered = np.cumsum(weights)
             # atoms before n_full are used up by this step (a tolerance, or rounding would leave the last step
             # of an episode uncovered by a weight of 1e-17)
             n_full = int(np.searchsorted(covered, mass - 1e-12))
-            if n_full < len(nearest):
+            if n_full < k:
                 rest = min(mass - (covered[n_full - 1] if n_full else 0.0), weights[n_full])
                 cost = float(weights[:n_full] @ distances[nearest[:n_full]]) + rest * distances[nearest[n_full]]
-                self.weights[index[nearest[:n_full]]] = 0.0
-                self.weights[index[nearest[n_full]]] = max(0.0, weights[n_full] - rest)
+                self.weights[nearest[:n_full]] = 0.0
+                self.weights[nearest[n_full]] = max(0.0, weights[n_full] - rest)
                 return cost
-            if k == len(index):  # the whole remaining weight is less than the step's mass
-                self.weights[index] = 0.0
+            if k == n_active:  # the whole remaining weight is less than the step's mass
+                self.weights[:] = 0.0
                 return float("inf")
-            k = min(len(index), 2 * k)
+            k = min(n_active, 2 * k)
 
     def reward(self, x: np.ndarray) -> float:
         """α · exp(−β · T/√d · c): 0 once the expert's weight is used up."""
