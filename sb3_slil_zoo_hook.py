@@ -1,4 +1,5 @@
-"""Registers SLIL with RL-Zoo the moment RL-Zoo is imported, so ``python -m rl_zoo3.train --algo slil`` works.
+"""Registers SLIL (and the PPO-based baselines: dril, kde, pwil_ppo) with RL-Zoo the moment RL-Zoo is imported, so
+``python -m rl_zoo3.train --algo slil`` works.
 
 RL-Zoo has no plugin hook: ``--algo`` choices come from ``rl_zoo3.utils.ALGOS`` when its parser is built.  The
 package installs ``sb3_slil_zoo.pth``, which imports this module at interpreter start.  It only puts a finder on

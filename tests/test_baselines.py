@@ -101,7 +101,7 @@ def test_bc_keeps_the_best_validation_epoch():
 
 
 # ------------------------------------------------------------------------------------------------- gail
-@pytest.mark.parametrize("env_id", TASKS)
+@pytest.mark.parametrize("env_id", [*TASKS, "Hopper-v4"])  # Hopper: episodes of varying length
 def test_gail_round_trip(env_id, tmp_path):
     learner, loaded = _round_trip("gail", env_id, tmp_path)
     assert learner.num_timesteps == loaded.num_timesteps == 128
@@ -175,6 +175,17 @@ def test_kde_density_is_imitation_s_in_raw_coordinates():
     reward = DensityReward(density)
     far = states[:64] + 10 * states.std(0)
     assert np.median(reward(states)) > 1.0 and np.all(reward(far) == reward.floor)
+
+
+def test_kde_set_env_keeps_its_density():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    learner = make_learner("kde", "CartPole-v1", n_demonstrations=2, device="cpu", **TINY["kde"])
+    density = learner.reward_wrapper.reward_fn.flow
+    learner.set_env(learner.get_env())
+    assert learner.reward_wrapper.reward_fn.flow is density
+    learner.set_env(make_vec_env("CartPole-v1", n_envs=1))  # a fresh env gets a density of its own
+    assert learner.reward_wrapper.reward_fn.flow is not density
 
 
 def test_kde_takes_no_flow():

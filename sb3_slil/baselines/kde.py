@@ -11,7 +11,8 @@ calibration states).
 
 ``bandwidth=0.5`` in standardized units is ``imitation``'s default (its docs suggest 0.1-1 for standardized
 inputs); it is not tuned here.  The calibration's expert log-densities are in-sample (each expert state lies on
-its own kernel), as the DCNF's calibration on its training states is.
+its own kernel), as the DCNF's calibration on its training states is.  The KDE is scikit-learn's and scores on
+the CPU whatever ``device`` the policy uses.
 """
 
 from __future__ import annotations
@@ -137,10 +138,22 @@ class KDESLIL(SLIL):
 
     def _install_reward(self, env, flow: Any) -> None:
         # SLIL calls this after loading and checking the demonstrations (self._expert_obs), with flow = the env id
-        if not isinstance(flow, KDEStateDensity):
+        if not isinstance(flow, KDEStateDensity) and not _has_reward_wrapper(env):  # (set_env keeps the one there)
             flow = KDEStateDensity(self._expert_obs, self.observation_space, self.action_space, env_id_of(env),
                                    self.kde_bandwidth, seed=0)
         super()._install_reward(env, flow)
+
+
+def _has_reward_wrapper(env) -> bool:
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    from sb3_slil.wrappers import VecDCNFRewardWrapper
+
+    while isinstance(env, VecEnvWrapper):
+        if isinstance(env, VecDCNFRewardWrapper):
+            return True
+        env = env.venv
+    return False
 
 
 
