@@ -1,6 +1,7 @@
 """The sweep runner (benchmarks/sweep.py): rows, resume after a kill, shards, failures, CLI errors, seed rule."""
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -345,3 +346,17 @@ def test_old_density_and_pretrained_commands_forward_to_the_sweep():
         "pretrained_flows", "--only", "task=Hopper-v4", "--set", "install=overwrite"]
     # every task has its bundled flow here: nothing to train, the table is redrawn
     assert train_pretrained_flows.sweep_args(["--env", "Hopper-v4"]) == ["pretrained_flows", "--report-only"]
+
+
+def test_reward_search_names_old_and_new_rows_by_what_they_ran():
+    """The old script's rows (no cell id) are named by what their package ran; runner rows by their cell."""
+    from runner.experiments import reward_search
+
+    old = {"variant": "density_soft", "package": "2afbd82", "flow": "default"}
+    assert reward_search.variant_of(old) == "density_soft_floor10"
+    assert reward_search.variant_of({**old, "package": "cd924e8", "variant": "density_soft_floor3"}) == \
+        "density_soft"
+    cell = next(c for c in reward_search.grid() if c.method == "density_only" and c.kwargs == {"reward": "raw"})
+    row = {"cell_id": cell.id, "method": cell.method, "overrides": json.dumps(cell.kwargs)}
+    assert reward_search.variant_of(row) == "density_raw"
+    assert len({c.id for c in reward_search.grid()}) == len(reward_search.grid())
