@@ -67,6 +67,25 @@ def test_demonstrations_of_another_env_are_refused(method):
                      **TINY[method])
 
 
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_every_learner_evaluates_through_the_one_evaluation(method):
+    """The runner's evaluation takes any learner the same way: its predict and its VecNormalize."""
+    from sb3_slil.experts.evaluation import evaluate_learner
+
+    env_id = "sb3_slil/Reacher1-v0" if method == "pwil" else "CartPole-v1"
+    learner = make_learner(method, env_id, seed=0, device="cpu", **_demonstrations(method, env_id), **TINY[method])
+    result = evaluate_learner(learner, env_id, 1, 10_000, learner.get_vec_normalize_env())
+    assert np.isfinite(result["scaled_return"])
+
+
+@pytest.mark.parametrize("method", ["bc", "gail"])
+def test_imitation_s_learners_log_to_tensorboard(method, tmp_path):
+    learner = make_learner(method, "CartPole-v1", n_demonstrations=2, device="cpu", tensorboard_log=str(tmp_path),
+                           **TINY[method])
+    learner.learn(64)
+    assert list((tmp_path / method).rglob("events.out.tfevents*"))
+
 # ------------------------------------------------------------------------------------------------- slil
 @pytest.mark.parametrize("env_id", TASKS)
 def test_slil_round_trip(env_id, tmp_path):
