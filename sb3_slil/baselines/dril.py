@@ -113,8 +113,8 @@ class DisagreementEnsemble(th.nn.Module):
                 probs = th.stack([d.probs.gather(1, a[:, None]).squeeze(1) for d in dists])  # (E, n): π_i(a|s)
                 out.append(probs.var(0, unbiased=True))
             else:
-                low = th.as_tensor(self.action_space.low, device=device)
-                high = th.as_tensor(self.action_space.high, device=device)
+                low = th.as_tensor(self.action_space.low, dtype=th.float32, device=device)
+                high = th.as_tensor(self.action_space.high, dtype=th.float32, device=device)
                 means = th.stack([th.clamp(d.mean, low, high) for d in dists])  # (E, n, d): μ_i(s)
                 if self.continuous_cost == "trace":
                     out.append(means.var(0, unbiased=True).sum(-1))
