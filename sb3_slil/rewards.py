@@ -53,14 +53,28 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Dict, Optional, Tuple, Union
+from typing import Dict, Optional, Protocol, Tuple, Union, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
 
 from sb3_slil.common.errors import SLILInputError
 
-FlowLike = Union["DCNF", str, Path]  # noqa: F821  (a DCNF, a flow zip, or an env id with a pretrained flow)
+
+@runtime_checkable
+class StateDensity(Protocol):
+    """What the reward reads from a density model: a DCNF, or another estimator of log P_E(s) (the KDE
+    baseline).  ``calibration`` holds ``log_prob_low`` and ``log_prob_median`` of the expert's own states."""
+
+    dim: int
+    env_id: Optional[str]
+    calibration: Optional[Dict[str, float]]
+
+    def log_prob(self, states: np.ndarray) -> np.ndarray: ...
+
+
+#: a density model, a flow zip, or an env id with a pretrained flow
+FlowLike = Union[StateDensity, str, Path]
 
 #: reward mode -> (default reward_min, default reward_max, absorbing shift by default)
 REWARD_MODES: Dict[str, Tuple[float, Optional[float], bool]] = {
@@ -72,11 +86,11 @@ DEFAULT_REWARD = "soft"
 
 
 def resolve_flow(flow: FlowLike, device="auto", n_trajectories: Optional[int] = None):
-    """A DCNF from a DCNF, a path to a flow zip, or a task id (its pretrained flow, trained on the first
-    ``n_trajectories`` bundled demonstrations when that is given)."""
+    """A density model from a density model (a DCNF or any :class:`StateDensity`), a path to a flow zip, or a task
+    id (its pretrained flow, trained on the first ``n_trajectories`` bundled demonstrations when that is given)."""
     from sb3_slil.flows import DCNF, load_pretrained
 
-    if isinstance(flow, DCNF):
+    if isinstance(flow, (DCNF, StateDensity)):
         return flow
     if isinstance(flow, Path) or (isinstance(flow, str) and (flow.endswith(".zip") or Path(flow).exists())):
         return DCNF.load(flow, device)

@@ -25,17 +25,14 @@ import numpy as np
 from sb3_slil.baselines.common import make_env, positive_float, ppo_settings
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
-from sb3_slil.flows import DCNF
 from sb3_slil.slil import SLIL
 
 
-class KDEStateDensity(DCNF):
-    """``imitation``'s KDE state density, with the interface SLIL's reward reads from a flow: ``dim``,
-    ``log_prob(states)`` (batched, nats, in raw state coordinates), ``calibration`` and ``env_id``.
-
-    It derives from :class:`~sb3_slil.flows.DCNF` only because :func:`sb3_slil.rewards.resolve_flow` accepts
-    DCNF instances alone; it builds no ODE network (``DCNF.__init__`` is not called) and has none of a flow's
-    other methods (``fit``, ``sample``, ``encode``, ``save`` raise).
+class KDEStateDensity:
+    """``imitation``'s KDE state density, with the interface SLIL's reward reads from a flow
+    (:class:`sb3_slil.rewards.StateDensity`): ``dim``, ``log_prob(states)`` (batched, nats, in raw state
+    coordinates), ``calibration`` and ``env_id``.  It is not a flow: no ``fit``, ``sample``, ``encode`` or
+    ``save``.
 
     :param states: expert states, shape (n, dim).
     :param observation_space: the env's observation space (``imitation`` flattens states through it).
@@ -100,11 +97,6 @@ class KDEStateDensity(DCNF):
         self.calibration = {"low_quantile": low_quantile, "log_prob_low": float(np.quantile(scores, low_quantile)),
                             "log_prob_median": float(np.quantile(scores, 0.5)), "n_states": int(len(scores))}
         return self.calibration
-
-    def _not_a_flow(self, *args, **kwargs):
-        raise NotImplementedError("a KDE state density is not a flow: it has no fit/sample/encode/save")
-
-    fit = sample = encode = save = _not_a_flow
 
     def __repr__(self) -> str:
         return f"KDEStateDensity(dim={self.dim}, bandwidth={self.bandwidth}, env_id={self.env_id!r})"
