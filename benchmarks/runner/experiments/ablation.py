@@ -115,7 +115,7 @@ def _plot(rows: List[Dict[str, str]], path: Path) -> None:
                     continue
                 values = np.array([[c[s] for s in steps] for c in curves.values()])
                 mean = values.mean(0)
-                ax.plot(steps, mean, label=f"{method} ({len(curves)} seeds)")
+                ax.plot(steps, mean, label=f"{method} ({len(curves)} seed{'s' if len(curves) > 1 else ''})")
                 ax.fill_between(steps, values.min(0), values.max(0), alpha=0.15)
             ax.axhline(1.0, color="gray", lw=0.8, ls="--")
             ax.axhline(0.0, color="gray", lw=0.8, ls=":")
@@ -132,15 +132,19 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
     from common import write_section
 
+    from sb3_slil.experts import expert_stats
+
     groups = _tail_means(rows)
     lines = ["![ablation learning curves](ablation.png)", "",
              f"Scaled return (expert 1, uniform random 0): per seed the mean of its last {TAIL} evaluations "
              f"({N_EVAL} episodes each, env seeds no training used, true reward, deterministic policy); "
              "mean ± std over seeds. Reacher: final fingertip distance to the nearest target, share of "
-             "episodes ending within 5 cm, and the modes (nearest target at the end) of the last evaluation.", "",
+             "episodes ending within 5 cm, the modes (nearest target at the end) of the last evaluation and their "
+             "total variation distance from the bundled expert's mode frequencies.", "",
              "| task | demos | learner | package | seeds | env steps (min over seeds) | scaled return | "
-             "episode length | Reacher: final distance (cm) | within 5 cm | modes (last eval., mean) |",
-             "|---|---:|---|---|---|---:|---:|---:|---:|---:|---|"]
+             "episode length | Reacher: final distance (cm) | within 5 cm | modes (last eval., mean) | "
+             "modes: total variation from the expert's |",
+             "|---|---:|---|---|---|---:|---:|---:|---:|---:|---|---:|"]
     order = {m: i for i, m in enumerate(METHODS)}
     for (task, n_demos, method, package), group in sorted(
             groups.items(), key=lambda kv: (list(TASKS).index(kv[0][0]) if kv[0][0] in TASKS else 9,
@@ -152,11 +156,24 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
                  f"{np.mean([g['mean_length'] for g in group]):.0f}"]
         if "final_distance" in group[0]:
             modes = np.mean([g["mode_frequencies"] for g in group if "mode_frequencies" in g], axis=0)
+            expert = np.asarray(expert_stats(task)["expert"]["mode_frequencies"])
             cells += [f"{100 * np.mean([g['final_distance'] for g in group]):.1f}",
-                      f"{np.mean([g['near_target'] for g in group]):.2f}", " ".join(f"{m:.2f}" for m in modes)]
+                      f"{np.mean([g['near_target'] for g in group]):.2f}", " ".join(f"{m:.2f}" for m in modes),
+                      f"{0.5 * np.abs(modes - expert).sum():.2f}"]
         else:
-            cells += ["", "", ""]
+            cells += ["", "", "", ""]
         lines.append("| " + " | ".join(cells) + " |")
+    # the issue's comparison: SLIL against the same learner without the density reward, seed by seed
+    lines += ["", "SLIL − its BC term alone (scaled return, same seeds):", ""]
+    for (task, n_demos, method, package), group in sorted(groups.items()):
+        if method != "slil":
+            continue
+        other = {g["seed"]: g["scaled_return"] for g in groups.get((task, n_demos, "bc_only", package), [])}
+        gaps = [g["scaled_return"] - other[g["seed"]] for g in group if g["seed"] in other]
+        if gaps:
+            lines.append(f"- {task}, {n_demos} demonstrations: {np.mean(gaps):+.2f} (seeds "
+                         f"{', '.join(str(g['seed']) for g in group if g['seed'] in other)}: "
+                         f"{', '.join(f'{x:+.2f}' for x in gaps)})")
     lines += ["", "Learners (`sb3_slil.slil.ABLATIONS`): `slil` both terms of Eq. 4 with the default reward; "
               "`bc_only` the BC term alone (same network, optimizer and expert samples per iteration; its "
               "rollouts only count env steps); `density_only` the density reward alone (`bc_coef=0`); "
@@ -164,7 +181,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
               "`benchmarks/results/ablation.csv`."]
     _plot(rows, results_dir / "ablation.png")
     write_section("ablation", "Ablation: what the density reward adds beyond the BC term (density-reward issue)",
-                  lines)
+                  lines, path=results_dir / "RESULTS.md")
 
 
 EXPERIMENTS = [Experiment("ablation", grid, run, report, check_override, seconds_per_step=1.5e-3,
