@@ -88,7 +88,11 @@ def report() -> None:
               "state reached is scored by the bundled flow. u = (log P_E(s) − q_low) / (q_median − q_low) in the "
               "expert's own quantiles. Spearman: rank correlation, over all steps, of the density reward with the "
               "task's progress at the same step (Reacher: minus the distance to the nearest target; locomotion: "
-              "forward velocity). Raw rows: `benchmarks/results/reward_landscape.csv`."]
+              "forward velocity). The rows were made by `python benchmarks/reward_landscape.py`, package(s) "
+              + ", ".join(f"`{p}`" for p in sorted({r["package"] for r in rows}))
+              + " (`7c2c91b`: the soft reward's floor was −10 then, so its medians differ from today's f = −3; its "
+              "ranking, and so its correlation, is the same except where states reach the floor). Raw rows: "
+              "`benchmarks/results/reward_landscape.csv`."]
     write_section("reward_landscape", "Density reward against the task's reward near the expert "
                   "(density-reward issue)", lines)
 
