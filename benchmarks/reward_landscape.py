@@ -90,8 +90,8 @@ def report() -> None:
               "task's progress at the same step (Reacher: minus the distance to the nearest target; locomotion: "
               "forward velocity). The rows were made by `python benchmarks/reward_landscape.py`, package(s) "
               + ", ".join(f"`{p}`" for p in sorted({r["package"] for r in rows}))
-              + " (`7c2c91b`: the soft reward's floor was −10 then, so its medians differ from today's f = −3; its "
-              "ranking, and so its correlation, is the same except where states reach the floor). Raw rows: "
+              + " (`7c2c91b`: the soft reward's floor was −10 then, so its medians differ from today's f = −3; "
+              "its ranking, and so its correlation, is the same except where states reach the floor). Raw rows: "
               "`benchmarks/results/reward_landscape.csv`."]
     write_section("reward_landscape", "Density reward against the task's reward near the expert "
                   "(density-reward issue)", lines)
