@@ -360,3 +360,96 @@ def test_reward_search_names_old_and_new_rows_by_what_they_ran():
     row = {"cell_id": cell.id, "method": cell.method, "overrides": json.dumps(cell.kwargs)}
     assert reward_search.variant_of(row) == "density_raw"
     assert len({c.id for c in reward_search.grid()}) == len(reward_search.grid())
+
+
+def test_expert_table_grid_has_one_stable_cell_per_bundled_expert():
+    from sb3_slil.experts.storage import MANIFEST, expert_dir
+    from sb3_slil.tasks import TASK_IDS
+
+    cells = experiments.get("expert_table").grid()
+    assert [c.task for c in cells] == [t for t in TASK_IDS if (expert_dir(t) / MANIFEST).is_file()]
+    assert {(c.method, c.timesteps, c.seed, c.n_demonstrations) for c in cells} == {("expert", 0, 1000, None)}
+    assert [c.id for c in cells] == [c.id for c in experiments.get("expert_table").grid()]
+    assert len({c.id for c in cells}) == len(cells)
+    assert cells[0].id == "CartPole-v1_expert_nall_s1000_t0_episodes=50_93f00a09"
+
+
+OLD_EXPERT_COLUMNS = ("env_id", "algo", "train_steps_per_mode", "n_modes", "episodes", "seed", "expert_mean",
+                      "expert_std", "expert_length", "random_mean", "random_std", "random_length",
+                      "mode_frequencies", "zoo_trpo")
+
+
+def test_tiny_expert_table_cell_runs_keeps_old_rows_and_leaves_the_bundled_stats_alone(tmp_path):
+    import shutil
+
+    from sb3_slil.experts.evaluation import stats_path
+
+    bundled = stats_path("CartPole-v1").read_bytes()
+    shutil.copy(BENCHMARKS / "results" / "expert_table.csv", tmp_path / "expert_table.csv")
+    old = _rows(tmp_path / "expert_table.csv")
+    assert _run(tmp_path, tmp_path / "cache", "expert_table", "--only", "task=CartPole-v1", "--set", "episodes=2",
+                "--workers", "1") == 0
+    rows = _rows(tmp_path / "expert_table.csv")
+    assert rows[:len(old)] == [{**r, **{k: "" for k in rows[0] if k not in r}} for r in old]  # kept as they were
+    (new,) = rows[len(old):]
+    assert all(new[k] != "" for k in OLD_EXPERT_COLUMNS if k != "mode_frequencies"), new
+    assert new["env_id"] == "CartPole-v1" and new["episodes"] == "2" and new["seed"] == "1000"
+    assert float(new["expert_mean"]) > 400 and new["installed"] == "" and new["expert_final_distance_mean"] == ""
+    assert stats_path("CartPole-v1").read_bytes() == bundled  # no install, no write
+    section = (tmp_path / "RESULTS.md").read_text()
+    assert "| sb3_slil/Reacher4-v0 | -3.0 ± 0.9 | -37.7 ± 3.5 | 50 | 0.26 0.26 0.26 0.22 | — | 200,000 | — | — |" \
+        in section  # an old row, shown
+    assert "| CartPole-v1 | 500.0 ± 0.0 |" in section and "| 100,000 | — | — |" in section  # the new row wins
+
+
+def test_expert_table_report_only_keeps_the_rows_from_before_the_runner(tmp_path):
+    import shutil
+
+    shutil.copy(BENCHMARKS / "results" / "expert_table.csv", tmp_path / "expert_table.csv")
+    assert sweep.main(["expert_table", "--report-only", "--results-dir", str(tmp_path)]) == 0
+    section = (tmp_path / "RESULTS.md").read_text()
+    assert "| Hopper-v4 | 2826.6 ± 946.4 | 16.1 ± 11.2 | 705 | — | 3618.4 | 1,000,000 | — | — |" in section
+    assert "50 fresh episodes each (seeds from 1000)" in section
+    from runner.store import ResultStore
+
+    assert ResultStore(tmp_path, "expert_table").done_ids(None) == set()
+
+
+def test_expert_table_reacher_cell_measures_final_distances_and_installs_only_when_asked(tmp_path, monkeypatch):
+    from runner.experiments import expert_table
+
+    import sb3_slil.experts.evaluation as evaluation
+
+    saved = []
+    bundled = evaluation.stats_path("sb3_slil/Reacher1-v0").read_bytes()
+    monkeypatch.setattr(evaluation, "save_stats", lambda stats, path=None: saved.append(stats))
+
+    def cell(**extra):
+        return Cell.make("expert_table", "sb3_slil/Reacher1-v0", "expert", None, 1000, 0, {"episodes": 2, **extra})
+
+    (row,) = expert_table.run(cell(), tmp_path / "a")
+    assert saved == [] and row["installed"] == ""
+    median, mean, near = (float(row[k]) for k in expert_table.DISTANCE_COLUMNS)
+    assert 0 <= median < 0.1 and 0 <= mean < 0.1 and near in (0.0, 0.5, 1.0)
+    assert row["expert_mean"] > -10 and row["episodes"] == 2
+    expert_table.report([{k: str(v) for k, v in row.items()}], tmp_path)  # the new columns, in cm
+    lines = (tmp_path / "RESULTS.md").read_text().splitlines()
+    line = next(x for x in lines if x.startswith("| sb3_slil/Reacher1"))
+    assert line.endswith(f"| {100 * median:.2f} / {100 * mean:.2f} | {near:.2f} |"), line
+    (row,) = expert_table.run(cell(install=True), tmp_path / "b")
+    assert row["installed"] == str(evaluation.stats_path("sb3_slil/Reacher1-v0"))
+    assert [s["expert"]["episodes"] for s in saved] == [2]  # the measurement, through save_stats
+    assert evaluation.stats_path("sb3_slil/Reacher1-v0").read_bytes() == bundled
+
+
+def test_old_expert_table_command_forwards_to_the_sweep(capsys):
+    import expert_table
+
+    assert expert_table.sweep_args(["--env", "CartPole-v1", "--env", "Hopper-v4", "--episodes", "5", "--seed",
+                                    "7", "--report-only"]) == [
+        "expert_table", "--only", "task=CartPole-v1,Hopper-v4", "--set", "episodes=5", "--set", "seed=7",
+        "--report-only"]
+    with pytest.raises(expert_table.ForceGone, match="--force is gone"):
+        expert_table.sweep_args(["--force"])
+    assert sweep.main(["expert_table", "--set", "install=yes"]) == 2
+    assert "install must be true or false" in capsys.readouterr().err
