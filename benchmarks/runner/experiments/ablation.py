@@ -103,6 +103,7 @@ def _plot(rows: List[Dict[str, str]], path: Path) -> None:
     for i, n_demos in enumerate(demos):
         for j, task in enumerate(tasks):
             ax = axes[i][j]
+            drawn = 0
             for method in METHODS:
                 curves: Dict[str, Dict[int, float]] = {}
                 for r in rows:
@@ -117,12 +118,16 @@ def _plot(rows: List[Dict[str, str]], path: Path) -> None:
                 mean = values.mean(0)
                 ax.plot(steps, mean, label=f"{method} ({len(curves)} seed{'s' if len(curves) > 1 else ''})")
                 ax.fill_between(steps, values.min(0), values.max(0), alpha=0.15)
+                drawn += 1
             ax.axhline(1.0, color="gray", lw=0.8, ls="--")
             ax.axhline(0.0, color="gray", lw=0.8, ls=":")
             ax.set_title(f"{task}, {n_demos} demonstrations", fontsize=9)
             ax.set_xlabel("env steps")
             ax.set_ylabel("scaled return")
-            ax.legend(fontsize=7)
+            if drawn:
+                ax.legend(fontsize=7)
+            else:
+                ax.text(0.5, 0.5, "no finished cells yet", ha="center", va="center", transform=ax.transAxes)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
