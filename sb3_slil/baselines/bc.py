@@ -22,7 +22,7 @@ from sb3_slil.baselines.common import (
     load_demonstrations,
     positive_float,
     positive_int,
-    read_learner,
+    read_learner_of,
     save_learner,
 )
 from sb3_slil.common.env_ids import env_id_of
@@ -178,12 +178,7 @@ class BCLearner:
     def load(cls, path: Union[str, Path], env=None, device="auto", demonstrations=None, **kwargs) -> "BCLearner":
         """Rebuild from ``save``'s zip: the env (default the recorded id) and demonstrations (default its bundled
         ones, the same split from the same seed) as at construction, then the saved weights."""
-        data, params = read_learner(path, device)
-        if data["method"] != cls.method:
-            raise SLILInputError(f"{path}: a {data['method']!r} learner, not {cls.method!r}")
-        env = env if env is not None else data["env_id"]
-        if env is None:
-            raise SLILInputError(f"{path}: the learner was made on an env without an id; pass env=")
+        data, params, env = read_learner_of(cls.method, path, device, env)
         settings = {k: data[k] for k in ("seed", "n_epochs", "batch_size", "learning_rate", "train_fraction",
                                           "policy_kwargs", "n_demonstrations")}
         learner = cls(env, demonstrations=demonstrations, device=device, **{**settings, **kwargs})

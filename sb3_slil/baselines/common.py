@@ -182,6 +182,55 @@ def read_learner(path: Union[str, Path], device) -> Tuple[Dict[str, Any], Dict[s
     return data, params
 
 
+def read_learner_of(method: str, path: Union[str, Path], device, env=None):
+    """(data, params, env) of a ``method`` learner's zip: refuses another method's zip, and ``env`` defaults to
+    the env id the learner recorded."""
+    data, params = read_learner(path, device)
+    if data["method"] != method:
+        raise SLILInputError(f"{path}: a {data['method']!r} learner, not {method!r}")
+    env = env if env is not None else data["env_id"]
+    if env is None:
+        raise SLILInputError(f"{path}: the learner was made on an env without an id; pass env=")
+    return data, params, env
+
+
+class StateActionRewardVecWrapper(VecEnvWrapper):
+    """Base of the rewards of (s_t, a_t): remembers each step's state and action, replaces the reward by
+    :meth:`score` of them and keeps the env's own in ``info["original_env_rew"]``.
+
+    The reward of step t is scored at the state the action was taken in, not the next one; after an episode's
+    end that state is the next episode's first (auto-reset), as SB3's VecEnvs return it.
+    """
+
+    def __init__(self, venv: VecEnv):
+        super().__init__(venv)
+        self._obs: Optional[np.ndarray] = None
+        self._actions: Optional[np.ndarray] = None
+
+    def score(self, obs: np.ndarray, actions: np.ndarray, dones: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def on_reset(self) -> None:
+        """Called when all envs reset."""
+
+    def reset(self):
+        self.on_reset()
+        self._obs = self.venv.reset()
+        return self._obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+        self.venv.step_async(actions)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        scored = np.asarray(self.score(self._obs, self._actions, dones), dtype=np.float32)
+        for info, reward in zip(infos, rewards, strict=True):
+            info["original_env_rew"] = reward
+        self._obs = obs
+        return obs, scored, dones, infos
+
+
 def expert_pairs(trajectories: Sequence) -> Tuple[np.ndarray, np.ndarray]:
     """All (state, action) pairs of the trajectories: obs (float32) and acts."""
     obs = np.concatenate([t.obs[:-1] for t in trajectories]).astype(np.float32)
@@ -191,4 +240,4 @@ def expert_pairs(trajectories: Sequence) -> Tuple[np.ndarray, np.ndarray]:
 
 __all__ = ["env_id_of", "expert_pairs", "find_normalize", "imitation_logger", "install_beneath_normalize",
            "load_demonstrations", "make_env", "positive_float", "positive_int", "ppo_settings", "read_learner",
-           "save_learner", "slil_only_keys", "task_config"]
+           "read_learner_of", "save_learner", "slil_only_keys", "StateActionRewardVecWrapper", "task_config"]

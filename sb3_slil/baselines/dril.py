@@ -47,6 +47,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from sb3_slil.baselines.common import (
+    StateActionRewardVecWrapper,
     expert_pairs,
     install_beneath_normalize,
     load_demonstrations,
@@ -126,7 +127,7 @@ class DisagreementEnsemble(th.nn.Module):
         return th.cat(out).cpu().numpy() if out else np.zeros(0, dtype=np.float32)
 
 
-class VecDRILReward(VecEnvWrapper):
+class VecDRILReward(StateActionRewardVecWrapper):
     """Pays DRIL's clipped reward for each step: +1 where the ensemble's disagreement at (s_t, a_t) is within its
     expert quantile, −1 elsewhere; the env's reward stays in ``info["original_env_rew"]``.
 
@@ -137,25 +138,9 @@ class VecDRILReward(VecEnvWrapper):
     def __init__(self, venv: VecEnv, reward_fn):
         super().__init__(venv)
         self.reward_fn = reward_fn
-        self._obs: Optional[np.ndarray] = None
-        self._actions: Optional[np.ndarray] = None
 
-    def reset(self):
-        self._obs = self.venv.reset()
-        return self._obs
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions)
-        self.venv.step_async(actions)
-
-    def step_wait(self):
-        obs, rewards, dones, infos = self.venv.step_wait()
-        # the reward of step t is C_U at (s_t, a_t): s_t is the state the action was taken in, not the next one
-        scored = self.reward_fn(self._obs, self._actions).astype(np.float32)
-        for info, reward in zip(infos, rewards, strict=True):
-            info["original_env_rew"] = reward
-        self._obs = obs  # after an episode's end, the next episode's first state (auto-reset)
-        return obs, scored, dones, infos
+    def score(self, obs: np.ndarray, actions: np.ndarray, dones: np.ndarray) -> np.ndarray:
+        return self.reward_fn(obs, actions)  # C_U at (s_t, a_t)
 
 
 class DRIL(PPO):

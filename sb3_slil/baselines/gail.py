@@ -34,7 +34,7 @@ from sb3_slil.baselines.common import (
     positive_float,
     positive_int,
     ppo_settings,
-    read_learner,
+    read_learner_of,
     save_learner,
 )
 from sb3_slil.common.env_ids import env_id_of
@@ -186,12 +186,7 @@ class GAILLearner:
     def load(cls, path: Union[str, Path], env=None, device="auto", demonstrations=None, **kwargs) -> "GAILLearner":
         """Rebuild from ``save``'s zip (env default: the recorded id; demonstrations default: its bundled ones),
         then restore the weights, optimizers and VecNormalize statistics."""
-        data, params = read_learner(path, device)
-        if data["method"] != cls.method:
-            raise SLILInputError(f"{path}: a {data['method']!r} learner, not {cls.method!r}")
-        env = env if env is not None else data["env_id"]
-        if env is None:
-            raise SLILInputError(f"{path}: the learner was made on an env without an id; pass env=")
+        data, params, env = read_learner_of(cls.method, path, device, env)
         settings = {k: data[k] for k in ("seed", "n_demonstrations", "demo_batch_size", "n_disc_updates_per_round",
                                           "gen_replay_buffer_capacity", "disc_lr")}
         learner = cls(env, demonstrations=demonstrations, device=device, **{**settings, **data["ppo_kwargs"],

@@ -35,6 +35,7 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from sb3_slil.baselines.common import (
+    StateActionRewardVecWrapper,
     expert_pairs,
     install_beneath_normalize,
     load_demonstrations,
@@ -118,7 +119,7 @@ class PWILRewarder:
         return float(self.alpha * math.exp(-self.reward_scale * self.cost(x)))
 
 
-class VecPWILReward(VecEnvWrapper):
+class VecPWILReward(StateActionRewardVecWrapper):
     """PWIL's reward for every env of a VecEnv, each with its own rewarder, restored when its episode ends.
 
     The env's own reward stays in ``info["original_env_rew"]``.
@@ -138,30 +139,17 @@ class VecPWILReward(VecEnvWrapper):
         super().__init__(venv)
         self.mean, self.std, self.use_actions = mean, std, use_actions
         self.rewarders = [PWILRewarder(atoms, horizon, alpha, beta) for _ in range(venv.num_envs)]
-        self._obs: Optional[np.ndarray] = None
-        self._actions: Optional[np.ndarray] = None
 
-    def reset(self):
+    def on_reset(self) -> None:
         for rewarder in self.rewarders:
             rewarder.reset()
-        self._obs = self.venv.reset()
-        return self._obs
 
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions)
-        self.venv.step_async(actions)
-
-    def step_wait(self):
-        obs, rewards, dones, infos = self.venv.step_wait()
-        x = (_features(self._obs, self._actions if self.use_actions else None, self.action_space) - self.mean) \
-            / self.std
+    def score(self, obs: np.ndarray, actions: np.ndarray, dones: np.ndarray) -> np.ndarray:
+        x = (_features(obs, actions if self.use_actions else None, self.action_space) - self.mean) / self.std
         scored = np.array([r.reward(row) for r, row in zip(self.rewarders, x, strict=True)], dtype=np.float32)
-        for i, (done, info) in enumerate(zip(dones, infos, strict=True)):
-            info["original_env_rew"] = rewards[i]
-            if done:
-                self.rewarders[i].reset()  # the next episode couples to the full expert distribution again
-        self._obs = obs
-        return obs, scored, dones, infos
+        for i in np.flatnonzero(dones):
+            self.rewarders[i].reset()  # the next episode couples to the full expert distribution again
+        return scored
 
 
 class _PWILSetup:
