@@ -453,3 +453,11 @@ def test_old_expert_table_command_forwards_to_the_sweep(capsys):
         expert_table.sweep_args(["--force"])
     assert sweep.main(["expert_table", "--set", "install=yes"]) == 2
     assert "install must be true or false" in capsys.readouterr().err
+
+
+def test_a_reward_override_with_an_unknown_mode_is_refused_before_any_cell_runs():
+    from runner.train import check_slil_override
+
+    with pytest.raises(ValueError, match="reward must be one of 'soft', 'calibrated', 'raw', got 'bogus'"):
+        check_slil_override("reward", "bogus")
+    check_slil_override("reward", "raw")

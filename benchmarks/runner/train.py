@@ -127,3 +127,7 @@ def check_slil_override(key: str, value: Any) -> None:
                                                                    "ppo_kwargs", "_init_setup_model"}
     if key not in known:
         raise ValueError(f"SLIL takes no argument {key!r}; it takes: {', '.join(sorted(known))}")
+    if key == "reward":  # a typo would otherwise fail every cell, one by one, only when it runs
+        from sb3_slil.rewards import check_reward_mode
+
+        check_reward_mode(value)
