@@ -322,6 +322,13 @@ def test_bad_arguments_are_refused_at_construction(cartpole, kwargs, message):
         SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, **{**TINY, **kwargs})
 
 
+def test_numpy_numbers_are_good_arguments(cartpole):
+    demos, flow = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, bc_coef=np.float32(0.5),
+                 lambda_gate=np.int64(3), **TINY)
+    assert model.bc_coef == 0.5 and model.lambda_gate == 3
+
+
 # ------------------------------------------------------------------------------------------- flows for N demos
 def test_fewer_demonstrations_get_a_flow_of_those_demonstrations_only(monkeypatch):
     from sb3_slil.flows import pretrained

@@ -20,6 +20,7 @@ literal reward.
 from __future__ import annotations
 
 import contextlib
+import numbers
 import warnings
 from pathlib import Path
 from typing import Any, ClassVar, Dict, List, Optional, Sequence, Type, TypeVar, Union
@@ -104,8 +105,7 @@ class SLIL(PPO):
         self.bc_steps = None if bc_steps is None else _positive_int(bc_steps, "bc_steps")
         self.n_demonstrations = None if n_demonstrations is None else _positive_int(n_demonstrations,
                                                                                       "n_demonstrations")
-        if isinstance(bc_coef, bool) or not isinstance(bc_coef, (int, float)) or not bc_coef >= 0 \
-                or bc_coef == float("inf"):
+        if isinstance(bc_coef, bool) or not isinstance(bc_coef, numbers.Real) or not 0 <= bc_coef < float("inf"):
             raise SLILInputError(f"bc_coef must be a finite number >= 0, got {bc_coef!r}")
         self.bc_coef = float(bc_coef)
         self.reward = check_reward_mode(reward)
