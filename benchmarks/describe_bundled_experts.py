@@ -8,7 +8,7 @@ entries:
 - the spaces from the task's env (``gym.make`` with the mode's kwargs; HalfCheetah2's forward mode is
   HalfCheetah-v4's expert, so that env);
 - the policy and the hyperparameters from the RL-Zoo ``trpo.yml`` entry the expert was trained with
-  (``sb3_slil.experts.training.trpo_config``), by building that TRPO and describing it;
+  (``sb3_slil.experts.training.expert_config``), by building that TRPO and describing it;
 - the run's counters (``num_timesteps``, ``seed``, ...) from the zip's ``data`` member, whose plain entries are
   JSON; every other plain entry there, and the readable parts of the pickled ones (space dtypes and shapes, the
   policy_kwargs), must agree with the description, or the zip is left alone.
@@ -47,11 +47,11 @@ def config_description(env_id: str, mode_index: int, data: Dict[str, Any]) -> Di
     """The description of ``env_id``'s mode ``mode_index`` expert, from its task, its config and ``data``'s
     plain entries (``data``: the zip's ``data`` member as JSON, pickled entries left encoded)."""
     import gymnasium as gym
-    from sb3_contrib import TRPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from sb3_slil.common.safe_zip import DERIVED, OWN_FIELDS, RUNTIME_STATE, describe_model
-    from sb3_slil.experts.training import trpo_config
+    from sb3_slil.experts.storage import expert_algorithms
+    from sb3_slil.experts.training import expert_config
     from sb3_slil.tasks import get_task
 
     task = get_task(env_id)
@@ -59,10 +59,11 @@ def config_description(env_id: str, mode_index: int, data: Dict[str, Any]) -> Di
     # a mode that reuses another task's expert (HalfCheetah2 forward) was trained on that task's env and config
     source = get_task(mode.same_expert_as) if mode.same_expert_as else task
     env_kwargs = source.modes[0].env_kwargs if mode.same_expert_as else mode.env_kwargs
-    algo_kwargs, n_envs, _, _ = trpo_config(source)
+    algo_kwargs, n_envs, _, _ = expert_config(source)
     policy = algo_kwargs.pop("policy")
     venv = DummyVecEnv([lambda: gym.make(source.env_id, **env_kwargs)] * n_envs)
-    description = describe_model(TRPO(policy, venv, device="cpu", **algo_kwargs))
+    algo = expert_algorithms()[source.expert_algo]
+    description = describe_model(algo(policy, venv, device="cpu", **algo_kwargs))
     venv.close()
 
     attributes = description["attributes"]

@@ -15,7 +15,7 @@ from sb3_slil.common.errors import SLILInputError
 from sb3_slil.common.zoo_config import parse_policy_kwargs, read_zoo_entry, zoo_hyperparams_file
 from sb3_slil.experts import Expert, load_expert
 from sb3_slil.experts.policy import ExpertComponent, ObservationNormalizer
-from sb3_slil.experts.training import ModeRun, train_expert, trpo_config
+from sb3_slil.experts.training import ModeRun, expert_config, train_expert
 from sb3_slil.tasks import get_task
 
 
@@ -30,8 +30,8 @@ def test_zoo_policy_kwargs_are_parsed_without_eval():
         parse_policy_kwargs("dict(x=__import__('os').system('true'))")
 
 
-def test_trpo_config_follows_rl_zoo():
-    kwargs, n_envs, normalize, steps = trpo_config(get_task("Hopper-v4"))
+def test_expert_config_follows_rl_zoo():
+    kwargs, n_envs, normalize, steps = expert_config(get_task("Hopper-v4"))
     zoo = read_zoo_entry(zoo_hyperparams_file("trpo"), "Hopper-v4")
     assert steps == int(zoo["n_timesteps"]) and n_envs == zoo["n_envs"]
     assert normalize == {"gamma": zoo["gamma"]}  # RL-Zoo gives VecNormalize the algorithm's gamma
@@ -105,6 +105,26 @@ def test_retraining_some_modes_keeps_what_the_manifest_says_of_the_others(tmp_pa
     assert [(m["n_timesteps"], m["seed"]) for m in manifest["modes"]] == [(256, 0), (512, 11)]
     assert (manifest["n_timesteps_per_mode"], manifest["seed"]) == (512, 10)  # this call's
     assert load_expert(out).components[1].model.num_timesteps >= 512
+
+
+def test_off_policy_expert_resumes_with_its_replay_buffer(tmp_path):
+    """SAC experts (Humanoid's) checkpoint their replay buffer: resumed without it, SAC would relearn from a
+    nearly empty buffer."""
+    from sb3_slil.common.safe_zip import load_model
+    from sb3_slil.experts.storage import expert_algorithms
+    from sb3_slil.experts.training import REPLAY_BUFFER, train_mode
+    from sb3_slil.tasks import Task
+
+    task = Task("Pendulum-v1", zoo_hyperparams="Pendulum-v1", expert_algo="sac")
+    assert expert_config(task)[0]["learning_rate"] == read_zoo_entry(zoo_hyperparams_file("sac"), "Pendulum-v1")[
+        "learning_rate"]  # sac.yml's entry, not trpo.yml's
+    run = ModeRun(tmp_path / "mode0")
+    first = train_mode(task, 0, run, 150, seed=0, checkpoint_every=100, progress_bar=False)
+    assert (first / REPLAY_BUFFER).is_file()
+    last = train_mode(task, 0, run, 300, seed=0, checkpoint_every=1000, progress_bar=False)
+    model = load_model(expert_algorithms()["sac"], last / "model.zip", device="cpu")
+    model.load_replay_buffer(last / REPLAY_BUFFER)
+    assert model.num_timesteps == 300 and model.replay_buffer.size() == 300  # 150 carried over + 150 new
 
 
 def _tiny_model(env_id, seed):

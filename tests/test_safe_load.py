@@ -18,7 +18,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from sb3_slil import SLIL
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.common.paths import DATA_DIR
-from sb3_slil.common.safe_zip import SAFE_MEMBER, MissingDescription, load_model
+from sb3_slil.common.safe_zip import SAFE_MEMBER, MissingDescription, load_model, save_model
 from sb3_slil.experts import load_expert
 from sb3_slil.experts.__main__ import main as experts_cli
 
@@ -125,6 +125,26 @@ def test_policy_kwargs_with_an_activation_round_trip(tmp_path):
     loaded = SLIL.load(tmp_path / "m.zip", safe=True, device="cpu")
     assert loaded.policy_kwargs == model.policy_kwargs
     _assert_same_model(model, loaded, np.zeros((4, 8)))
+
+
+def test_sac_round_trips_with_its_train_freq_and_entropy_coefficient(tmp_path, no_unpickling):
+    """SAC (the Humanoid expert's algorithm): TrainFreq is a tuple holding an Enum, which JSON cannot hold."""
+    from stable_baselines3 import SAC
+
+    model = SAC("MlpPolicy", "Pendulum-v1", learning_starts=32, batch_size=16, train_freq=(2, "step"), seed=0,
+                policy_kwargs={"net_arch": [8]}, device="cpu").learn(64)
+    save_model(model, tmp_path / "sac.zip")  # SAC's own save writes no description
+    loaded = load_model(SAC, tmp_path / "sac.zip", device="cpu")
+    _assert_same_model(model, loaded, np.stack([model.observation_space.sample() for _ in range(16)]))
+    assert loaded.train_freq == model.train_freq and loaded.train_freq.unit == model.train_freq.unit
+    assert torch.equal(loaded.log_ent_coef, model.log_ent_coef) and loaded.target_entropy == model.target_entropy
+    # a description whose train_freq is not [n, unit] is refused in one line
+    members = _members(tmp_path / "sac.zip")
+    description = json.loads(members[SAFE_MEMBER])
+    description["attributes"]["train_freq"] = [2, "fortnight"]
+    members[SAFE_MEMBER] = json.dumps(description)
+    with pytest.raises(SLILInputError, match="train_freq must be"):
+        load_model(SAC, _write_zip(tmp_path / "bad.zip", members), device="cpu")
 
 
 # -------------------------------------------------------------------------------------------- tampered zips

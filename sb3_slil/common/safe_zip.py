@@ -6,12 +6,14 @@ whatever code a tampered zip carries.  SB3's format cannot change, so :func:`sav
 
 - ``observation_space`` / ``action_space``: ``Box`` (dtype, shape, bounds element by element; infinities as the
   strings ``"inf"`` / ``"-inf"``) or ``Discrete`` (n, start);
-- ``policy_class``: one of :func:`policy_classes` (SLIL's, PPO's and TRPO's ``MlpPolicy``);
+- ``policy_class``: one of :func:`policy_classes` (SLIL's, PPO's, TRPO's and SAC's ``MlpPolicy``);
 - ``policy_kwargs``: JSON values, plus classes named from a short allow-list per key (``activation_fn``,
   ``optimizer_class``, ``features_extractor_class``) in ``policy_kwargs_classes``;
 - ``attributes``: the algorithm's plain hyperparameters and counters (numbers, strings, bools, None and lists or
   dicts of them) — SLIL's own among them; a constant schedule is written as its value, any other schedule makes
-  the model undescribable; ``attribute_classes``: an allow-listed rollout buffer class;
+  the model undescribable; an off-policy ``train_freq`` is written as ``[frequency, "step" | "episode"]``;
+  ``attribute_classes``: an allow-listed rollout or replay buffer class (the replay buffer's contents are never
+  in the zip, as in SB3's own);
 - ``state_dicts`` / ``torch_variables``: which ``.pth`` members hold the weights.
 
 :func:`load_model` rebuilds the model from that description alone (``data`` is never read) and takes the weights
@@ -52,8 +54,8 @@ MAX_SPACE_ELEMENTS = 1 << 16
 BOX_DTYPES = ("float16", "float32", "float64", "uint8", "int8", "int16", "int32", "int64")
 #: state of an unfinished rollout, restarted by a reset env (SB3's load drops ``_last_obs`` too when given an env)
 RUNTIME_STATE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer")
-#: recomputed from other attributes by ``_setup_model`` (``lr_schedule`` from ``learning_rate``)
-DERIVED = ("lr_schedule",)
+#: recomputed by ``_setup_model`` (``lr_schedule`` from ``learning_rate``; SAC's batch-norm views of its critic)
+DERIVED = ("lr_schedule", "batch_norm_stats", "batch_norm_stats_target")
 #: described in their own fields, never among the plain attributes
 OWN_FIELDS = ("policy_class", "policy_kwargs", "observation_space", "action_space")
 
@@ -84,13 +86,15 @@ def _qualname(cls: type) -> str:
 
 
 def policy_classes() -> Dict[str, type]:
-    """The policies a safe load may build: SLIL's, PPO's and TRPO's ``MlpPolicy`` (by qualified class name)."""
+    """The policies a safe load may build: SLIL's, PPO's, TRPO's and SAC's ``MlpPolicy`` (by qualified class
+    name; SAC's for the Humanoid expert, which SAC trains)."""
     from sb3_contrib import TRPO
-    from stable_baselines3 import PPO
+    from stable_baselines3 import PPO, SAC
 
     from sb3_slil.slil.policies import MlpPolicy
 
-    aliases = (MlpPolicy, PPO.policy_aliases["MlpPolicy"], TRPO.policy_aliases["MlpPolicy"])
+    aliases = (MlpPolicy, PPO.policy_aliases["MlpPolicy"], TRPO.policy_aliases["MlpPolicy"],
+               SAC.policy_aliases["MlpPolicy"])
     return {_qualname(c): c for c in aliases}
 
 
@@ -107,11 +111,31 @@ def _policy_kwarg_classes() -> Dict[str, Dict[str, type]]:
 
 
 def _attribute_classes() -> Dict[str, Dict[str, type]]:
-    from stable_baselines3.common.buffers import RolloutBuffer
+    from stable_baselines3.common.buffers import ReplayBuffer, RolloutBuffer
 
     from sb3_slil.slil.buffers import DeferredRewardRolloutBuffer
 
-    return {"rollout_buffer_class": {_qualname(c): c for c in (RolloutBuffer, DeferredRewardRolloutBuffer)}}
+    return {"rollout_buffer_class": {_qualname(c): c for c in (RolloutBuffer, DeferredRewardRolloutBuffer)},
+            "replay_buffer_class": {_qualname(ReplayBuffer): ReplayBuffer}}
+
+
+def _encode_train_freq(value: Any) -> Any:
+    """An off-policy algorithm's ``TrainFreq(frequency, unit)`` as ``[frequency, unit]``; anything else as is."""
+    from stable_baselines3.common.type_aliases import TrainFreq
+
+    return [value.frequency, value.unit.value] if isinstance(value, TrainFreq) else value
+
+
+def _decode_train_freq(value: Any, path) -> Any:
+    """``[frequency, unit]`` back to the ``(frequency, unit)`` tuple SB3's ``_convert_train_freq`` expects (a
+    list would be taken for a frequency)."""
+    if isinstance(value, list):
+        if len(value) != 2 or not isinstance(value[0], int) or isinstance(value[0], bool) or value[0] < 1 \
+                or value[1] not in ("step", "episode"):
+            raise SLILInputError(f"{path}: train_freq must be [a positive int, 'step' or 'episode'], "
+                                 f"got {value!r:.60}")
+        return tuple(value)
+    return value
 
 
 # ---------------------------------------------------------------------------------------------- plain values
@@ -260,6 +284,8 @@ def describe_model(model, exclude: Optional[Iterable[str]] = None,
                 raise Undescribable(f"attribute {name} is a schedule that is not constant ({value!r:.60})")
             attributes[name] = constant  # _setup_model wraps it into the same constant schedule again
             continue
+        if name == "train_freq":
+            value = _encode_train_freq(value)
         attributes[name] = _plain(value, f"attribute {name}")
     state_dicts, torch_variables = model._get_torch_save_params()
     import stable_baselines3
@@ -426,6 +452,8 @@ def load_model(cls: Type, path: PathOrFile, env=None, device: Union[th.device, s
                              f"{policy_kwargs}")
     data: Dict[str, Any] = dict(_field(description, "attributes", dict, path))
     data.update(_classes(description, "attribute_classes", _attribute_classes(), path))
+    if "train_freq" in data:
+        data["train_freq"] = _decode_train_freq(data["train_freq"], path)
     data["policy_kwargs"] = policy_kwargs
     data["observation_space"] = build_space(description.get("observation_space"), f"{path}: observation_space")
     data["action_space"] = build_space(description.get("action_space"), f"{path}: action_space")

@@ -12,7 +12,8 @@ def _parser() -> ArgumentParser:
     parser = ArgumentParser(prog="python -m sb3_slil.experts", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    train = sub.add_parser("train", help="train a task's expert with RL-Zoo's TRPO hyperparameters (resumable)")
+    train = sub.add_parser("train", help="train a task's expert with RL-Zoo's hyperparameters for its algorithm "
+                                         "(TRPO; SAC for Humanoid-v4), resumable")
     train.add_argument("--env", required=True, help="task id, e.g. Walker2d-v4 or sb3_slil/Reacher4-v0")
     train.add_argument("--timesteps", type=positive_int, default=None,
                        help="per-mode budget (default: the task's)")

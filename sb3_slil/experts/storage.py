@@ -71,6 +71,14 @@ def write_manifest(directory: Path, manifest: dict) -> None:
     write_text_atomic(directory / MANIFEST, json.dumps(manifest, indent=2) + "\n")
 
 
+def expert_algorithms() -> dict:
+    """The algorithm classes an expert may be trained with, by the name ``expert.json``'s ``algo`` records."""
+    from sb3_contrib import TRPO
+    from stable_baselines3 import PPO, SAC
+
+    return {"trpo": TRPO, "ppo": PPO, "sac": SAC}
+
+
 def load_expert(env_id_or_path: Union[str, Path], seed: int = 0, device: str = "cpu", safe: bool = True) -> Expert:
     """The expert of a task (bundled) or in a folder, as an :class:`Expert` with SB3's ``predict``.
 
@@ -81,12 +89,9 @@ def load_expert(env_id_or_path: Union[str, Path], seed: int = 0, device: str = "
         one is refused).  ``False`` uses SB3's pickled load, which runs whatever code the zip carries: only for
         zips saved before sb3_slil described them, from a source you trust.
     """
-    from sb3_contrib import TRPO
-    from stable_baselines3 import PPO, SAC
-
     from sb3_slil.common.safe_zip import load_model
 
-    algos = {"trpo": TRPO, "ppo": PPO, "sac": SAC}
+    algos = expert_algorithms()
     as_folder = isinstance(env_id_or_path, Path) or Path(env_id_or_path).is_dir()
     directory = Path(env_id_or_path) if as_folder else expert_dir(env_id_or_path)
     manifest_path = directory / MANIFEST

@@ -1,8 +1,10 @@
 """Train a task's expert the way the paper did: TRPO (sb3-contrib) with RL-Zoo's tuned hyperparameters.
 
-Each mode of a task gets its own run folder with checkpoints; a killed run resumes from its last complete
-checkpoint.  A checkpoint is a folder written in full before the ``latest`` pointer is moved to it with one
-``os.replace``, so model and normalization statistics always match.
+A task may name another algorithm (``Task.expert_algo``: Humanoid's is SAC, which TRPO could not match on two
+cores); its RL-Zoo file (``sac.yml``) is read the same way.  Each mode of a task gets its own run folder with
+checkpoints; a killed run resumes from its last complete checkpoint.  A checkpoint is a folder written in full
+before the ``latest`` pointer is moved to it with one ``os.replace``, so model, normalization statistics and (for
+an off-policy algorithm) the replay buffer always match.
 """
 
 from __future__ import annotations
@@ -21,14 +23,26 @@ from sb3_slil.common.atomic import copy_atomic, write_text_atomic
 from sb3_slil.common.paths import cache_dir, slug
 from sb3_slil.common.safe_zip import save_model
 from sb3_slil.common.zoo_config import zoo_config, zoo_hyperparams_file
-from sb3_slil.experts.storage import MANIFEST, expert_dir, restore_vecnormalize, save_vecnormalize, write_manifest
+from sb3_slil.experts.storage import (
+    MANIFEST,
+    expert_algorithms,
+    expert_dir,
+    restore_vecnormalize,
+    save_vecnormalize,
+    write_manifest,
+)
 from sb3_slil.tasks import Task, get_task
 
+#: an off-policy run's replay buffer, beside its model in each checkpoint (our own cache file, so pickled as SB3
+#: pickles it; it is never bundled)
+REPLAY_BUFFER = "replay_buffer.pkl"
 
-def trpo_config(task: Task) -> Tuple[Dict[str, Any], int, Dict[str, Any] | None, int]:
-    """(TRPO kwargs with ``policy``, n_envs, VecNormalize kwargs or None, n_timesteps) from RL-Zoo's ``trpo.yml``,
-    read by the same :func:`~sb3_slil.common.zoo_config.zoo_config` as SLIL's ``slil.yml``."""
-    config = zoo_config(zoo_hyperparams_file("trpo"), task.zoo_hyperparams or task.env_id)
+
+def expert_config(task: Task) -> Tuple[Dict[str, Any], int, Dict[str, Any] | None, int]:
+    """(kwargs of the task's expert algorithm with ``policy``, n_envs, VecNormalize kwargs or None, n_timesteps)
+    from RL-Zoo's ``<task.expert_algo>.yml`` (``trpo.yml`` for most tasks), read by the same
+    :func:`~sb3_slil.common.zoo_config.zoo_config` as SLIL's ``slil.yml``."""
+    config = zoo_config(zoo_hyperparams_file(task.expert_algo), task.zoo_hyperparams or task.env_id)
     algo_kwargs = {**config.algo_kwargs, "policy": config.policy}
     n_timesteps = int(task.n_timesteps or config.n_timesteps)
     return algo_kwargs, config.n_envs, config.normalize_kwargs, n_timesteps
@@ -81,13 +95,14 @@ class ModeRun:
         match the model) into a new checkpoint folder, then point ``latest`` at it.
 
         :param save: writes the model to the path it is given; default SB3's zip with its plain-JSON description
-            (loadable without pickle).  A learner that is no SB3 algorithm (a baseline) passes its own ``save``.
+            (loadable without pickle) and, for an off-policy algorithm, its replay buffer beside it
+            (:data:`REPLAY_BUFFER`).  A learner that is no SB3 algorithm (a baseline) passes its own ``save``.
         """
         checkpoint = self.directory / f"ckpt-{model.num_timesteps:09d}"
         if checkpoint.exists():
             shutil.rmtree(checkpoint)
         checkpoint.mkdir(parents=True)
-        (save or (lambda path: save_model(model, path)))(checkpoint / "model.zip")
+        (save or (lambda path: _save_with_replay_buffer(model, path)))(checkpoint / "model.zip")
         venv = model.get_vec_normalize_env()
         if venv is not None:
             save_vecnormalize(checkpoint / "vecnormalize.npz", venv)
@@ -100,6 +115,14 @@ class ModeRun:
         return checkpoint
 
 
+def _save_with_replay_buffer(model, path: Path) -> None:
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+    save_model(model, path)
+    if isinstance(model, OffPolicyAlgorithm):
+        model.save_replay_buffer(path.parent / REPLAY_BUFFER)
+
+
 def _make_venv(env_id: str, env_kwargs: Dict[str, Any], n_envs: int, seed: int,
                normalize_kwargs: Dict[str, Any] | None) -> VecEnv:
     venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
@@ -110,20 +133,24 @@ def _make_venv(env_id: str, env_kwargs: Dict[str, Any], n_envs: int, seed: int,
 
 def train_mode(task: Task, mode_index: int, run: ModeRun, n_timesteps: int, seed: int,
                checkpoint_every: int, progress_bar: bool, verbose: int = 0):
-    """Train (or resume, or skip when done) one mode's TRPO expert; returns the run's last checkpoint."""
-    from sb3_contrib import TRPO
+    """Train (or resume, or skip when done) one mode's expert; returns the run's last checkpoint."""
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     if run.latest is not None and run.done_steps() >= n_timesteps:
         return run.latest  # finished; a larger budget than before resumes from the last checkpoint
-    algo_kwargs, n_envs, normalize_kwargs, _ = trpo_config(task)
+    algo = expert_algorithms()[task.expert_algo]
+    algo_kwargs, n_envs, normalize_kwargs, _ = expert_config(task)
     venv = _make_venv(task.env_id, task.modes[mode_index].env_kwargs, n_envs, seed, normalize_kwargs)
     latest = run.latest
     if latest is None:
-        model = TRPO(env=venv, seed=seed, verbose=verbose, **algo_kwargs)
+        model = algo(env=venv, seed=seed, verbose=verbose, **algo_kwargs)
     else:
         if normalize_kwargs is not None:
             restore_vecnormalize(latest / "vecnormalize.npz", venv)
-        model = TRPO.load(latest / "model.zip", env=venv, device="cpu")
+        model = algo.load(latest / "model.zip", env=venv, device="cpu")
+        if isinstance(model, OffPolicyAlgorithm) and (latest / REPLAY_BUFFER).is_file():
+            # without its buffer SAC would restart learning from a handful of fresh transitions
+            model.load_replay_buffer(latest / REPLAY_BUFFER)
         print(f"resuming {task.env_id} mode {mode_index} from {latest} ({model.num_timesteps} steps done)")
     remaining = n_timesteps - model.num_timesteps
     if remaining > 0:
@@ -174,7 +201,7 @@ def train_expert(env_id: str, out_dir: Optional[Path] = None, run_dir: Optional[
     gym.spec(env_id)  # fail early, with gymnasium's own message, on an env that cannot be made
     out_dir = Path(out_dir) if out_dir is not None else expert_dir(env_id)
     run_dir = Path(run_dir) if run_dir is not None else cache_dir() / "expert_runs" / task.slug
-    _, _, normalize_kwargs, default_steps = trpo_config(task)
+    _, _, normalize_kwargs, default_steps = expert_config(task)
     budget = int(n_timesteps or default_steps)
     out_dir.mkdir(parents=True, exist_ok=True)
     previous = _manifest_or_none(out_dir)
@@ -206,6 +233,6 @@ def train_expert(env_id: str, out_dir: Optional[Path] = None, run_dir: Optional[
         if entry["normalization"]:
             copy_atomic(checkpoint / "vecnormalize.npz", out_dir / norm_name)
     if all((out_dir / e["model"]).is_file() for e in entries):
-        write_manifest(out_dir, {"env_id": env_id, "algo": "trpo", "n_timesteps_per_mode": budget,
+        write_manifest(out_dir, {"env_id": env_id, "algo": task.expert_algo, "n_timesteps_per_mode": budget,
                                  "seed": seed, "modes": entries})
     return out_dir

@@ -32,10 +32,12 @@ class Task:
 
     env_id: str
     modes: Tuple[Mode, ...] = (Mode({}, 1.0),)
-    #: the key of RL-Zoo's trpo.yml whose hyperparameters train the expert
+    #: the key of RL-Zoo's ``<expert_algo>.yml`` whose hyperparameters train the expert
     zoo_hyperparams: Optional[str] = None
     #: expert training budget in env steps (per mode); None means RL-Zoo's n_timesteps
     n_timesteps: Optional[int] = None
+    #: the algorithm that trains the expert: TRPO (sb3-contrib; the paper's choice) or SB3's ``"sac"``/``"ppo"``
+    expert_algo: str = "trpo"
 
     @property
     def multimodal(self) -> bool:
@@ -68,8 +70,10 @@ TASKS: Dict[str, Task] = {
             "HalfCheetah-v4",
         ),
         Task("Ant-v4", zoo_hyperparams="Ant-v4"),
-        # RL-Zoo trains TRPO on Humanoid for 2M steps; the bundled expert had 1M (what two shared cores allowed).
-        Task("Humanoid-v4", zoo_hyperparams="Humanoid-v4", n_timesteps=1_000_000),
+        # TRPO at 1M steps fell after ~160 steps (return ~870), and TRPO needs far more than two cores allow to
+        # run Humanoid; SAC with RL-Zoo's sac.yml entry is the sample-efficient choice (the corrections issue
+        # allows SAC or PPO). RL-Zoo's budget is 2M; 1M first, raised (the run resumes) if it falls short.
+        Task("Humanoid-v4", zoo_hyperparams="Humanoid-v4", n_timesteps=1_000_000, expert_algo="sac"),
     ]
 }
 
