@@ -58,7 +58,7 @@ def config_description(env_id: str, mode_index: int, data: Dict[str, Any]) -> Di
     mode = task.modes[mode_index]
     # a mode that reuses another task's expert (HalfCheetah2 forward) was trained on that task's env and config
     source = get_task(mode.same_expert_as) if mode.same_expert_as else task
-    env_kwargs = source.modes[0].env_kwargs if mode.same_expert_as else mode.env_kwargs
+    env_kwargs = source.modes[mode.same_expert_mode].env_kwargs if mode.same_expert_as else mode.env_kwargs
     algo_kwargs, n_envs, _, _ = expert_config(source)
     policy = algo_kwargs.pop("policy")
     venv = DummyVecEnv([lambda: gym.make(source.env_id, **env_kwargs)] * n_envs)

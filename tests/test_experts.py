@@ -91,20 +91,35 @@ def test_finished_run_is_not_trained_again(tmp_path, monkeypatch):
 
 def test_retraining_some_modes_keeps_what_the_manifest_says_of_the_others(tmp_path):
     out, runs = tmp_path / "e", tmp_path / "r"
-    train_expert("sb3_slil/Reacher2-v0", out, runs, n_timesteps=256, seed=0, progress_bar=False)
+    train_expert("sb3_slil/Reacher4-v0", out, runs, n_timesteps=256, seed=0, progress_bar=False)
     modes = json.loads((out / "expert.json").read_text())["modes"]
-    assert [(m["n_timesteps"], m["seed"]) for m in modes] == [(256, 0), (256, 1)]
+    assert [(m["n_timesteps"], m["seed"]) for m in modes] == [(256, 0), (256, 1), (256, 2), (256, 3)]
     # a manifest from before per-mode fields: its top-level budget and seed + k stand for the untrained mode
     manifest = json.loads((out / "expert.json").read_text())
     for m in manifest["modes"]:
         del m["n_timesteps"], m["seed"]
     (out / "expert.json").write_text(json.dumps(manifest))
-    train_expert("sb3_slil/Reacher2-v0", out, tmp_path / "r2", n_timesteps=512, seed=10, progress_bar=False,
+    train_expert("sb3_slil/Reacher4-v0", out, tmp_path / "r2", n_timesteps=512, seed=10, progress_bar=False,
                  modes=[1])
     manifest = json.loads((out / "expert.json").read_text())
-    assert [(m["n_timesteps"], m["seed"]) for m in manifest["modes"]] == [(256, 0), (512, 11)]
+    assert [(m["n_timesteps"], m["seed"]) for m in manifest["modes"]] == [(256, 0), (512, 11), (256, 2), (256, 3)]
     assert (manifest["n_timesteps_per_mode"], manifest["seed"]) == (512, 10)  # this call's
     assert load_expert(out).components[1].model.num_timesteps >= 512
+
+
+def test_reacher1_and_2_take_reacher4s_target_0_expert(tmp_path):
+    """Target 0 is at the same place in every Reacher task and the other targets are collision-free and
+    unobserved, so Reacher1/2's target-0 expert is a copy of Reacher4's (trained once)."""
+    source = train_expert("sb3_slil/Reacher4-v0", tmp_path / "sb3_slil-Reacher4-v0", tmp_path / "runs4",
+                          n_timesteps=256, seed=3, progress_bar=False)
+    out = train_expert("sb3_slil/Reacher1-v0", tmp_path / "sb3_slil-Reacher1-v0", tmp_path / "runs1",
+                       n_timesteps=512, seed=7, progress_bar=False)
+    assert (out / "mode0.zip").read_bytes() == (source / "mode0.zip").read_bytes()
+    assert (out / "mode0_normalization.npz").read_bytes() == (source / "mode0_normalization.npz").read_bytes()
+    entry = json.loads((out / "expert.json").read_text())["modes"][0]
+    assert (entry["same_expert_as"], entry["same_expert_mode"]) == ("sb3_slil/Reacher4-v0", 0)
+    assert (entry["n_timesteps"], entry["seed"]) == (256, 3)  # how the copied expert was trained, not this call
+    assert not (tmp_path / "runs1").exists()  # nothing trained for Reacher1 itself
 
 
 def test_off_policy_expert_resumes_with_its_replay_buffer(tmp_path):

@@ -211,7 +211,7 @@ def train_expert(env_id: str, out_dir: Optional[Path] = None, run_dir: Optional[
         entry = {"env_kwargs": mode.env_kwargs, "probability": mode.probability, "model": model_name,
                  "normalization": norm_name if normalize_kwargs is not None else None}
         if mode.same_expert_as is not None:
-            entry["same_expert_as"] = mode.same_expert_as
+            entry.update({"same_expert_as": mode.same_expert_as, "same_expert_mode": mode.same_expert_mode})
         entries.append(entry)
         if modes is not None and k not in modes:
             entry.update(_previous_training(previous, k))
@@ -222,9 +222,11 @@ def train_expert(env_id: str, out_dir: Optional[Path] = None, run_dir: Optional[
             if not (source / "expert.json").is_file():
                 train_expert(mode.same_expert_as, source, run_dir.parent / slug(mode.same_expert_as),
                              n_timesteps, seed, checkpoint_every, progress_bar)
-            copy_atomic(source / "mode0.zip", out_dir / model_name)
+            j = mode.same_expert_mode
+            copy_atomic(source / f"mode{j}.zip", out_dir / model_name)
             if entry["normalization"]:
-                copy_atomic(source / "mode0_normalization.npz", out_dir / norm_name)
+                copy_atomic(source / f"mode{j}_normalization.npz", out_dir / norm_name)
+            entry.update(_previous_training(_manifest_or_none(source), j))  # how the copied expert was trained
             continue
         checkpoint = train_mode(task, k, ModeRun(run_dir / f"mode{k}"), budget, seed + k, checkpoint_every,
                                 progress_bar)

@@ -24,6 +24,8 @@ class Mode:
     probability: float
     #: a task whose expert for this mode is the same as another task's (trained once, copied)
     same_expert_as: Optional[str] = None
+    #: which of ``same_expert_as``'s modes it is
+    same_expert_mode: int = 0
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,14 @@ class Task:
 
 
 def _reacher_modes(n_targets: int) -> Tuple[Mode, ...]:
-    return tuple(Mode({"target": k}, 1.0 / n_targets) for k in range(n_targets))
+    """Reacher1/2's target 0 sits where Reacher4's target 0 does (45°, see ``target_positions``), and the other
+    targets neither collide nor appear in the observation, so that one expert serves all three tasks."""
+    def mode(k: int) -> Mode:
+        if k == 0 and n_targets != 4:
+            return Mode({"target": 0}, 1.0 / n_targets, same_expert_as=f"{NAMESPACE}/Reacher4-v0")
+        return Mode({"target": k}, 1.0 / n_targets)
+
+    return tuple(mode(k) for k in range(n_targets))
 
 
 TASKS: Dict[str, Task] = {
