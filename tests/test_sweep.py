@@ -409,8 +409,8 @@ def test_tiny_expert_table_cell_runs_keeps_old_rows_and_leaves_the_bundled_stats
     assert float(new["expert_mean"]) > 400 and new["installed"] == "" and new["expert_final_distance_mean"] == ""
     assert stats_path("CartPole-v1").read_bytes() == bundled  # no install, no write
     section = (tmp_path / "RESULTS.md").read_text()
-    assert "| sb3_slil/Reacher4-v0 | -3.0 ± 0.9 | -37.7 ± 3.5 | 50 | 0.26 0.26 0.26 0.22 | — | 200,000 | — | — |" \
-        in section  # an old row, shown
+    assert ("| sb3_slil/Reacher4-v0 | -3.0 ± 0.9 | TRPO | -37.7 ± 3.5 | 50 | 0.26 0.26 0.26 0.22 | — | 200,000 | "
+            "— | — |") in section  # an old row, shown
     assert "| CartPole-v1 | 500.0 ± 0.0 |" in section and "| 100,000 | — | — |" in section  # the new row wins
 
 
@@ -418,7 +418,7 @@ def test_expert_table_report_only_keeps_the_rows_from_before_the_runner(tmp_path
     _copy_rows_from_before_the_runner("expert_table", tmp_path)
     assert sweep.main(["expert_table", "--report-only", "--results-dir", str(tmp_path)]) == 0
     section = (tmp_path / "RESULTS.md").read_text()
-    assert "| Hopper-v4 | 2826.6 ± 946.4 | 16.1 ± 11.2 | 705 | — | 3618.4 | 1,000,000 | — | — |" in section
+    assert "| Hopper-v4 | 2826.6 ± 946.4 | TRPO | 16.1 ± 11.2 | 705 | — | 3618.4 | 1,000,000 | — | — |" in section
     assert "50 fresh episodes each (seeds from 1000)" in section
     from runner.store import ResultStore
 
@@ -519,3 +519,35 @@ def test_zoo_defaults_cell_trains_through_rl_zoo_and_evaluates_what_it_saved(tmp
     assert list(tmp_path.glob("zoo/slil/*/CartPole-v1.zip"))
     with pytest.raises(ValueError, match="only override is n_timesteps"):
         zoo_defaults.check_override("bc_coef", 0.5)
+
+
+def test_gail_check_discriminator_shares_follow_its_logits_and_the_report_names_variants(tmp_path):
+    import torch
+    from runner.experiments import gail_check
+
+    from sb3_slil.baselines import make_learner
+    from sb3_slil.experts import load_demonstrations
+
+    assert [gail_check.variant_of(c.n_demonstrations, c.kwargs) for c in gail_check.grid()] == list(
+        gail_check.VARIANTS)
+    learner = make_learner("gail", "sb3_slil/Reacher1-v0", n_demonstrations=2, device="cpu", n_envs=1, n_steps=64,
+                           batch_size=64, n_epochs=1, demo_batch_size=64, policy_kwargs={"net_arch": [8]})
+    demos = load_demonstrations("sb3_slil/Reacher1-v0", n=2)
+    mine = gail_check.policy_trajectories(learner, "sb3_slil/Reacher1-v0", [5, 6])
+    assert [len(t.acts) for t in mine] == [50, 50]
+    share = gail_check.accepted_share(learner, demos)
+    assert 0.0 <= share <= 1.0
+    last = [m for m in learner.reward_net.modules() if isinstance(m, torch.nn.Linear)][-1]
+    for bias, expected in ((1e6, 1.0), (-1e6, 0.0)):  # logit > 0 is "expert": a huge bias decides every one
+        with torch.no_grad():
+            last.bias.fill_(bias)
+        assert gail_check.accepted_share(learner, demos + mine) == expected
+    common = {"cell_id": "c1", "package": "p", "n_demonstrations": "4", "mean_length": "200"}
+    rows = [dict(common, env_steps=str(s), scaled_return=str(v), overrides="{}") for s, v in ((1, .1), (2, .2))]
+    rows[-1].update(dict(zip(gail_check.DISC_COLUMNS, ("0.99", "0.1", "0.0"), strict=True)))
+    rows.append(dict(common, cell_id="c2", env_steps="1", scaled_return="0.5", n_demonstrations="4",
+                     overrides='{"n_disc_updates_per_round": 1}'))
+    gail_check.report(rows, tmp_path)
+    text = (tmp_path / "RESULTS.md").read_text()
+    assert "| n4 | `p` | 0.15 | 200 | 0.99 | 0.10 | 0.00 |" in text
+    assert "| n4_1update | `p` | 0.50 | 200 | — | — | — |" in text

@@ -163,19 +163,19 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
 
     latest = {(r.get("env_id") or r["task"]): r for r in rows}  # the last row of a task wins
     lines = [
-        "| task | expert (TRPO) | random | expert ep. length | mode frequencies | RL-Zoo TRPO | steps/mode | "
+        "| task | expert | algorithm | random | expert ep. length | mode frequencies | RL-Zoo TRPO | steps/mode | "
         "expert final distance, median / mean (cm) | expert within 5 cm | per-mode expert alone: median final "
         "distance per mode (cm) |",
-        "|---|---:|---:|---:|---|---:|---:|---:|---:|---|",
+        "|---|---:|---|---:|---:|---|---:|---:|---:|---:|---|",
     ]
     for env_id in TASK_IDS:
         if env_id not in latest:
-            lines.append(f"| {env_id} | not trained yet | | | | {ZOO_TRPO.get(env_id, '—')} | | | | |")
+            lines.append(f"| {env_id} | not trained yet | | | | | {ZOO_TRPO.get(env_id, '—')} | | | | |")
             continue
         r = latest[env_id]
         distance, near = _distance(r)
         lines.append(
-            f"| {env_id} | {float(r['expert_mean']):.1f} ± {float(r['expert_std']):.1f} | "
+            f"| {env_id} | {float(r['expert_mean']):.1f} ± {float(r['expert_std']):.1f} | {r['algo'].upper()} | "
             f"{float(r['random_mean']):.1f} ± {float(r['random_std']):.1f} | {float(r['expert_length']):.0f} | "
             f"{r['mode_frequencies'] or '—'} | {r['zoo_trpo'] or '—'} | "
             f"{' / '.join(f'{int(float(x)):,}' for x in str(r['train_steps_per_mode']).split())} | {distance} | "

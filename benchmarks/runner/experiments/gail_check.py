@@ -1,0 +1,138 @@
+"""``gail_check``: why GAIL stays far below SLIL in the comparison (baselines issue: "a baseline far below what
+its paper reports is investigated and explained").
+
+In the comparison (4 demonstrations, 500k env steps) GAIL's Walker2d policy falls after ~200 steps at every
+evaluation, and the discriminator's own training statistics (TensorBoard, ``disc_acc``) sit at 0.99 from 125k
+steps on.  The hypothesis: with 4 demonstrations (~4,000 expert transitions) the discriminator memorizes them, so
+its reward tells the generator "not these exact states" everywhere else and carries no direction.  This
+experiment tests it on Walker2d-v4, seed 0, 200k env steps (saturation is reached well before), by varying only
+what would change memorization:
+
+- ``n4``: the comparison's setting;
+- ``n25``: the same with 25 demonstrations (about 23,000 expert transitions);
+- ``n4_1update``: 4 demonstrations and one discriminator update a round instead of 8 (a weaker discriminator).
+
+After training, the final discriminator (logit > 0 means "expert") judges three sets of transitions: the cell's
+own training demonstrations, 25 held-out expert episodes (the test split, env seeds no demonstration used), and 3
+episodes of the final policy itself (deterministic, evaluation env seeds).  Memorization shows as training
+demonstrations accepted and held-out expert transitions rejected.  Evaluation otherwise as in the comparison.
+
+    python benchmarks/sweep.py gail_check [--workers 1]
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Dict, List
+
+from runner.cells import Cell
+from runner.experiments import Experiment
+
+TASK, SEED, TIMESTEPS, EVAL_EVERY, N_EVAL, TAIL, N_POLICY_EPISODES = "Walker2d-v4", 0, 200_000, 50_000, 20, 3, 3
+#: variant name -> (demonstrations, GAIL overrides)
+VARIANTS: Dict[str, Any] = {"n4": (4, {}), "n25": (25, {}), "n4_1update": (4, {"n_disc_updates_per_round": 1})}
+DISC_COLUMNS = ("disc_accepts_train_demos", "disc_accepts_heldout_expert", "disc_accepts_policy")
+
+
+def grid() -> List[Cell]:
+    return [Cell.make("gail_check", TASK, "gail", n, SEED, TIMESTEPS, overrides)
+            for n, overrides in VARIANTS.values()]
+
+
+def variant_of(n_demonstrations: int, overrides: Dict[str, Any]) -> str:
+    for name, (n, kwargs) in VARIANTS.items():
+        if n == n_demonstrations and kwargs == overrides:
+            return name
+    return f"n{n_demonstrations} {overrides}"
+
+
+def accepted_share(learner, trajectories) -> float:
+    """Share of the transitions of ``trajectories`` (raw states, as the discriminator sees them) that the GAIL
+    learner's discriminator calls expert (logit > 0)."""
+    import numpy as np
+    import torch as th
+    from imitation.util import networks
+
+    obs = np.concatenate([t.obs[:-1] for t in trajectories])
+    next_obs = np.concatenate([t.obs[1:] for t in trajectories])
+    acts = np.concatenate([t.acts for t in trajectories])
+    dones = np.concatenate([np.arange(len(t.acts)) == len(t.acts) - 1 for t in trajectories])
+    net = learner.trainer.reward_train
+    with networks.evaluating(net), th.no_grad():
+        tensors = net.preprocess(obs, acts, next_obs, dones)
+        logits = learner.trainer.logits_expert_is_high(*tensors)
+    return float((logits > 0).float().mean())
+
+
+def policy_trajectories(learner, task: str, seeds: List[int]):
+    """Deterministic episodes of ``learner`` on ``seeds``, with raw states (the policy gets them normalized by
+    the learner's VecNormalize, as in training and evaluation)."""
+    import gymnasium as gym
+    import numpy as np
+    from imitation.data.types import Trajectory
+
+    normalizer = learner.get_vec_normalize_env()
+    out = []
+    for seed in seeds:
+        env = gym.make(task)
+        obs, _ = env.reset(seed=seed)
+        states, actions, done = [obs], [], False
+        while not done:
+            seen = normalizer.normalize_obs(obs) if normalizer is not None else obs
+            action, _ = learner.predict(seen[None], deterministic=True)
+            obs, _, terminated, truncated, _ = env.step(action[0])
+            states.append(obs)
+            actions.append(action[0])
+            done = terminated or truncated
+        env.close()
+        out.append(Trajectory(np.array(states), np.array(actions), None, terminal=True))
+    return out
+
+
+def run(cell: Cell, workdir: Path) -> List[Dict]:
+    from runner.seeds import evaluation_env_seeds
+    from runner.train import train_learner_cell
+    from sb3_slil.baselines import load_learner
+    from sb3_slil.experts import load_demonstrations
+    from sb3_slil.experts.training import ModeRun
+
+    rows = train_learner_cell(cell, workdir, EVAL_EVERY, N_EVAL)
+    learner = load_learner("gail", ModeRun(Path(workdir) / "run").latest / "model.zip", device="cpu")
+    train = load_demonstrations(cell.task, n=cell.n_demonstrations)
+    heldout = load_demonstrations(cell.task, split="test")
+    mine = policy_trajectories(learner, cell.task, evaluation_env_seeds(cell.seed, N_POLICY_EPISODES))
+    shares = [accepted_share(learner, t) for t in (train, heldout, mine)]
+    rows[-1].update({name: round(share, 4) for name, share in zip(DISC_COLUMNS, shares, strict=True)})
+    return rows
+
+
+def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
+    import json
+
+    import numpy as np
+    from common import write_section
+
+    lines = [f"{TASK}, seed {SEED}, {TIMESTEPS:,} env steps, GAIL as in the comparison unless the variant says. "
+             f"Scaled return: mean of the last {TAIL} evaluations ({N_EVAL} unseen-seed episodes each). "
+             "Discriminator columns: share of transitions the final discriminator calls expert (logit > 0).", "",
+             "| variant | package | scaled return | episode length | training demonstrations accepted | "
+             "held-out expert accepted | own policy accepted |", "|---|---|---:|---:|---:|---:|---:|"]
+    cells: Dict[Any, List[Dict[str, str]]] = {}
+    for r in rows:
+        cells.setdefault((r["cell_id"], r["package"]), []).append(r)
+    for (_, package), group in sorted(cells.items(), key=lambda kv: kv[1][0]["cell_id"]):
+        group = sorted(group, key=lambda r: int(r["env_steps"]))
+        tail = group[-TAIL:]
+        final = group[-1]
+        overrides = json.loads(final["overrides"] or "{}")
+        shares = " | ".join(f"{float(final[c]):.2f}" if final.get(c) else "—" for c in DISC_COLUMNS)
+        lines.append(f"| {variant_of(int(final['n_demonstrations']), overrides)} | `{package}` | "
+                     f"{np.mean([float(r['scaled_return']) for r in tail]):.2f} | "
+                     f"{np.mean([float(r['mean_length']) for r in tail]):.0f} | {shares} |")
+    lines += ["", "Raw rows: `benchmarks/results/gail_check.csv`."]
+    write_section("gail_check", "GAIL below SLIL: does its discriminator memorize 4 demonstrations? "
+                  "(baselines issue)", lines, path=results_dir / "RESULTS.md")
+
+
+EXPERIMENTS = [Experiment("gail_check", grid, run, report, seconds_per_step=3.4e-3,
+                          description="why GAIL is low with 4 demonstrations: discriminator memorization")]
