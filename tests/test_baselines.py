@@ -131,6 +131,14 @@ def test_gail_round_trip(env_id, tmp_path):
                                       loaded.get_vec_normalize_env().obs_rms.mean)
 
 
+def test_gail_learns_at_least_the_steps_asked_as_sb3_does():
+    """Rounds of 64 steps: 100 asked gives 128 (the last round completes), not 64; a runner chunk of N steps then
+    ends at or past N and leaves no one-round remainder for an extra evaluation."""
+    learner = make_learner("gail", "CartPole-v1", n_demonstrations=2, device="cpu", **TINY["gail"])
+    assert learner.learn(100).num_timesteps == 128
+    assert learner.learn(64).num_timesteps == 192
+
+
 def test_gail_discriminator_sees_raw_states():
     """Behind VecNormalize, every state the discriminator scores is a raw env state or a demonstration state."""
     import torch

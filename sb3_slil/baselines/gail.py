@@ -121,8 +121,8 @@ class GAILLearner:
     def learn(self, total_timesteps: int, callback: Union[None, BaseCallback, Callable[[int], Any]] = None,
               progress_bar: bool = False) -> "GAILLearner":
         """Rounds of one generator rollout (``n_steps × n_envs`` env steps, PPO on the discriminator's reward)
-        and ``n_disc_updates_per_round`` discriminator updates, until another round would pass
-        ``total_timesteps`` env steps (at least one round).
+        and ``n_disc_updates_per_round`` discriminator updates, until at least ``total_timesteps`` env steps
+        have passed (as SB3's ``learn``: the last round completes, so it may overshoot by less than a round).
 
         :param callback: an SB3 callback (run inside the generator's PPO), or a function of the round number
             called after each round (``imitation``'s convention).
@@ -132,7 +132,9 @@ class GAILLearner:
         from tqdm.auto import tqdm
 
         per_round = self.trainer.gen_train_timesteps
-        n_rounds = max(1, int(total_timesteps) // per_round)
+        # SB3's rule: train until at least total_timesteps (the last rollout completes), so chunks of N steps
+        # end at or just past N and never leave a one-round remainder behind
+        n_rounds = max(1, -(-int(total_timesteps) // per_round))
         sb3_callback = callback if isinstance(callback, BaseCallback) else None
         if callback is not None and sb3_callback is None and not callable(callback):
             raise SLILInputError(f"callback must be an SB3 callback or a function of the round number, got "
