@@ -551,3 +551,16 @@ def test_gail_check_discriminator_shares_follow_its_logits_and_the_report_names_
     text = (tmp_path / "RESULTS.md").read_text()
     assert "| n4 | `p` | 0.15 | 200 | 0.99 | 0.10 | 0.00 |" in text
     assert "| n4_1update | `p` | 0.50 | 200 | — | — | — |" in text
+
+
+def test_tail_means_leave_out_a_near_duplicate_last_evaluation():
+    from runner.experiments.ablation import tail_means
+
+    steps = [400_000, 450_000, 499_712, 500_224]
+    rows = [{"task": "T", "n_demonstrations": "4", "method": "gail", "package": "p", "seed": "0",
+             "env_steps": str(s), "scaled_return": str(v), "mean_length": "1"} for s, v in zip(steps, (1, 2, 9, 3),
+                                                                                               strict=True)]
+    [[plain]] = tail_means(rows, 3).values()
+    [[spaced]] = tail_means(rows, 3, min_gap=25_000).values()
+    assert plain["scaled_return"] == pytest.approx((2 + 9 + 3) / 3)
+    assert spaced["scaled_return"] == pytest.approx((1 + 2 + 3) / 3) and spaced["env_steps"] == 500_224

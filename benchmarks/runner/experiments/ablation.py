@@ -66,9 +66,14 @@ def check_override(key, value) -> None:
     check_slil_override(key, value)
 
 
-def tail_means(rows: List[Dict[str, str]], tail: int = TAIL):
+def tail_means(rows: List[Dict[str, str]], tail: int = TAIL, min_gap: int = 0):
     """Per (task, demos, method, package): one entry per seed, each the mean over its last ``tail``
-    evaluations (a cell's curve is compared over its end, not its single last point)."""
+    evaluations (a cell's curve is compared over its end, not its single last point).
+
+    :param min_gap: an evaluation fewer env steps than this before the next one is left out (the later one
+        stands for both): GAIL cells from before its learn reached the asked steps have a near-duplicate last
+        pair (499,712 and 500,224) that would otherwise count twice.
+    """
     import numpy as np
 
     curves: Dict[tuple, List[Dict[str, str]]] = {}
@@ -77,7 +82,9 @@ def tail_means(rows: List[Dict[str, str]], tail: int = TAIL):
         curves.setdefault(key, []).append(row)
     groups: Dict[tuple, List[Dict[str, float]]] = {}
     for (task, n_demos, method, package, seed), curve in curves.items():
-        curve = sorted(curve, key=lambda r: int(r["env_steps"]))[-tail:]
+        curve = sorted(curve, key=lambda r: int(r["env_steps"]))
+        curve = [r for r, after in zip(curve, curve[1:] + [None], strict=True)
+                 if after is None or int(after["env_steps"]) - int(r["env_steps"]) >= min_gap][-tail:]
         summary = {"seed": int(seed), "env_steps": int(curve[-1]["env_steps"])}
         for column in ("scaled_return", "mean_length", "final_distance", "near_target"):
             values = [float(r[column]) for r in curve if r.get(column) not in (None, "")]

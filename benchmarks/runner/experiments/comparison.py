@@ -72,7 +72,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
 
     from runner.experiments.ablation import plot_curves, tail_means
 
-    groups = tail_means(rows, TAIL)
+    groups = tail_means(rows, TAIL, min_gap=EVAL_EVERY // 2)
     lines = ["![comparison learning curves](comparison.png)", "",
              f"{N_DEMONSTRATIONS} demonstrations. Scaled return (expert 1, uniform random 0): per seed the mean "
              f"of its last {TAIL} evaluations ({N_EVAL} episodes each, env seeds no training used, true reward, "
