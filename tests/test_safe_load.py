@@ -226,8 +226,11 @@ def test_undescribable_settings_save_but_refuse_a_safe_load(tmp_path):
 # -------------------------------------------------------------------------------------------------- experts
 @pytest.mark.parametrize("path", BUNDLED_ZIPS, ids=lambda p: f"{p.parent.name}/{p.stem}")
 def test_bundled_expert_loads_safely_and_predicts_as_the_pickled_load(path):
-    pickled = TRPO.load(path, device="cpu")  # our own bundled file: the reference
-    safe = load_model(TRPO, path, device="cpu")
+    from sb3_slil.experts.storage import MANIFEST, expert_algorithms
+
+    algo = expert_algorithms()[json.loads((path.parent / MANIFEST).read_text())["algo"]]  # TRPO; Humanoid: SAC
+    pickled = algo.load(path, device="cpu")  # our own bundled file: the reference
+    safe = load_model(algo, path, device="cpu")
     obs = np.random.default_rng(1).normal(size=(128, *pickled.observation_space.shape)).astype(np.float32)
     _assert_same_model(pickled, safe, obs)
     with zipfile.ZipFile(path) as archive:
