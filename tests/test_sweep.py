@@ -543,7 +543,8 @@ def test_gail_check_discriminator_shares_follow_its_logits_and_the_report_names_
             last.bias.fill_(bias)
         assert gail_check.accepted_share(learner, demos + mine) == expected
     common = {"cell_id": "c1", "package": "p", "n_demonstrations": "4", "mean_length": "200"}
-    rows = [dict(common, env_steps=str(s), scaled_return=str(v), overrides="{}") for s, v in ((1, .1), (2, .2))]
+    rows = [dict(common, env_steps=str(s), scaled_return=str(v), overrides="{}")
+            for s, v in ((50_000, .1), (99_840, .9), (100_352, .2))]  # 99,840: a near-duplicate, left out
     rows[-1].update(dict(zip(gail_check.DISC_COLUMNS, ("0.99", "0.1", "0.0"), strict=True)))
     rows.append(dict(common, cell_id="c2", env_steps="1", scaled_return="0.5", n_demonstrations="4",
                      overrides='{"n_disc_updates_per_round": 1}'))

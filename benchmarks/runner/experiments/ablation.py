@@ -66,6 +66,14 @@ def check_override(key, value) -> None:
     check_slil_override(key, value)
 
 
+def last_evaluations(curve: List[Dict[str, str]], tail: int, min_gap: int = 0) -> List[Dict[str, str]]:
+    """The last ``tail`` rows of one cell's curve by env steps, leaving out a row fewer than ``min_gap`` env
+    steps before the next (see :func:`tail_means`)."""
+    curve = sorted(curve, key=lambda r: int(r["env_steps"]))
+    return [r for r, after in zip(curve, curve[1:] + [None], strict=True)
+            if after is None or int(after["env_steps"]) - int(r["env_steps"]) >= min_gap][-tail:]
+
+
 def tail_means(rows: List[Dict[str, str]], tail: int = TAIL, min_gap: int = 0):
     """Per (task, demos, method, package): one entry per seed, each the mean over its last ``tail``
     evaluations (a cell's curve is compared over its end, not its single last point).
@@ -82,9 +90,7 @@ def tail_means(rows: List[Dict[str, str]], tail: int = TAIL, min_gap: int = 0):
         curves.setdefault(key, []).append(row)
     groups: Dict[tuple, List[Dict[str, float]]] = {}
     for (task, n_demos, method, package, seed), curve in curves.items():
-        curve = sorted(curve, key=lambda r: int(r["env_steps"]))
-        curve = [r for r, after in zip(curve, curve[1:] + [None], strict=True)
-                 if after is None or int(after["env_steps"]) - int(r["env_steps"]) >= min_gap][-tail:]
+        curve = last_evaluations(curve, tail, min_gap)
         summary = {"seed": int(seed), "env_steps": int(curve[-1]["env_steps"])}
         for column in ("scaled_return", "mean_length", "final_distance", "near_target"):
             values = [float(r[column]) for r in curve if r.get(column) not in (None, "")]

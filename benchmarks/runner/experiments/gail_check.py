@@ -112,6 +112,8 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
     from common import write_section
 
+    from runner.experiments.ablation import last_evaluations
+
     lines = [f"{TASK}, seed {SEED}, {TIMESTEPS:,} env steps, GAIL as in the comparison unless the variant says. "
              f"Scaled return: mean of the last {TAIL} evaluations ({N_EVAL} unseen-seed episodes each). "
              "Discriminator columns: share of transitions the final discriminator calls expert (logit > 0).", "",
@@ -121,9 +123,8 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     for r in rows:
         cells.setdefault((r["cell_id"], r["package"]), []).append(r)
     for (_, package), group in sorted(cells.items(), key=lambda kv: kv[1][0]["cell_id"]):
-        group = sorted(group, key=lambda r: int(r["env_steps"]))
-        tail = group[-TAIL:]
-        final = group[-1]
+        tail = last_evaluations(group, TAIL, min_gap=EVAL_EVERY // 2)
+        final = tail[-1]
         overrides = json.loads(final["overrides"] or "{}")
         shares = " | ".join(f"{float(final[c]):.2f}" if final.get(c) else "—" for c in DISC_COLUMNS)
         lines.append(f"| {variant_of(int(final['n_demonstrations']), overrides)} | `{package}` | "
