@@ -56,7 +56,7 @@ def _parse_override(text: str, experiment):
 
 
 #: cell fields ``--only`` selects by
-FILTER_FIELDS = ("task", "method", "n_demonstrations", "seed")
+FILTER_FIELDS = ("task", "method", "n_demonstrations", "seed", "timesteps")
 
 
 def _field(cell, key: str) -> str:

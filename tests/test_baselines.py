@@ -139,6 +139,19 @@ def test_gail_learns_at_least_the_steps_asked_as_sb3_does():
     assert learner.learn(64).num_timesteps == 192
 
 
+
+def test_gail_rounds_of_gen_train_timesteps_survive_save_and_load(tmp_path):
+    """A round of 256 generator steps (4 PPO rollouts of 64) before each discriminator update, as imitation's
+    tuned settings space them; the setting travels with the zip."""
+    learner = make_learner("gail", "CartPole-v1", n_demonstrations=2, device="cpu", gen_train_timesteps=256,
+                           **TINY["gail"])
+    rounds = []
+    learner.learn(300, callback=rounds.append)
+    assert learner.num_timesteps == 512 and rounds == [0, 1]  # two rounds of 256, not five of 64
+    learner.save(tmp_path / "gail.zip")
+    assert load_learner("gail", tmp_path / "gail.zip", device="cpu").trainer.gen_train_timesteps == 256
+
+
 def test_gail_discriminator_sees_raw_states():
     """Behind VecNormalize, every state the discriminator scores is a raw env state or a demonstration state."""
     import torch

@@ -550,8 +550,8 @@ def test_gail_check_discriminator_shares_follow_its_logits_and_the_report_names_
                      overrides='{"n_disc_updates_per_round": 1}'))
     gail_check.report(rows, tmp_path)
     text = (tmp_path / "RESULTS.md").read_text()
-    assert "| n4 | `p` | 0.15 | 200 | 0.99 | 0.10 | 0.00 |" in text
-    assert "| n4_1update | `p` | 0.50 | 200 | — | — | — |" in text
+    assert "| n4 | `p` | 100,352 | 0.15 | 200 | 0.99 | 0.10 | 0.00 |" in text
+    assert "| n4_1update | `p` | 1 | 0.50 | 200 | — | — | — |" in text
 
 
 def test_tail_means_leave_out_a_near_duplicate_last_evaluation():

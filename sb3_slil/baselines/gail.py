@@ -12,7 +12,10 @@ the policy sees normalized states, the discriminator raw ones.
 Defaults, and where they come from: ``n_disc_updates_per_round=8`` (``imitation``'s GAIL example and its tuned
 Hopper setting); ``demo_batch_size=512`` (``imitation``'s tuned Walker2d setting; with slil.yml's 512-step
 rollouts on MuJoCo, one round's generator samples); ``gen_replay_buffer_capacity=None`` (``imitation``'s default:
-one round of generator samples, as its tuned MuJoCo settings have it); ``disc_lr=1e-3`` (``imitation``'s default
+one round of generator samples, as its tuned MuJoCo settings have it); ``gen_train_timesteps=None``
+(``imitation``'s default: one generator rollout a round, here slil.yml's 512 steps; its tuned MuJoCo settings
+have 4,096-16,384-step rollouts, so they update the discriminator 8-32 times less often per env step, which
+``gen_train_timesteps`` reproduces without changing PPO's own rollout); ``disc_lr=1e-3`` (``imitation``'s default
 Adam learning rate, which its tuned settings keep).  Variable-horizon tasks (Hopper, Walker2d, Ant, Humanoid)
 need ``allow_variable_horizon=True``, always set here.
 """
@@ -53,6 +56,8 @@ class GAILLearner:
     :param demo_batch_size: expert (and as many generator) transitions per discriminator update.
     :param n_disc_updates_per_round: discriminator updates after each generator rollout.
     :param gen_replay_buffer_capacity: generator transitions kept for the discriminator (None: one round's).
+    :param gen_train_timesteps: generator env steps a round (PPO iterations on a fixed discriminator) before
+        the round's discriminator updates; None: one PPO rollout (``n_steps × n_envs``).
     :param disc_lr: the discriminator's Adam learning rate.
     :param tensorboard_log: a folder for TensorBoard logs (``gail/`` beneath it), or None.
     :param verbose: 1 logs to stdout too.
@@ -64,7 +69,8 @@ class GAILLearner:
 
     def __init__(self, env: Union[str, VecEnv], demonstrations=None, n_demonstrations: Optional[int] = None,
                  seed: int = 0, device="auto", demo_batch_size: int = 512, n_disc_updates_per_round: int = 8,
-                 gen_replay_buffer_capacity: Optional[int] = None, disc_lr: float = 1e-3,
+                 gen_replay_buffer_capacity: Optional[int] = None, gen_train_timesteps: Optional[int] = None,
+                 disc_lr: float = 1e-3,
                  tensorboard_log: Optional[str] = None, verbose: int = 0, allow_other_env: bool = False,
                  **ppo_kwargs):
         from imitation.algorithms.adversarial.gail import GAIL
@@ -78,6 +84,8 @@ class GAILLearner:
         self.n_disc_updates_per_round = positive_int(n_disc_updates_per_round, "n_disc_updates_per_round")
         self.gen_replay_buffer_capacity = None if gen_replay_buffer_capacity is None else positive_int(
             gen_replay_buffer_capacity, "gen_replay_buffer_capacity")
+        self.gen_train_timesteps = None if gen_train_timesteps is None else positive_int(
+            gen_train_timesteps, "gen_train_timesteps")
         self.disc_lr = positive_float(disc_lr, "disc_lr")
         self.ppo_kwargs = dict(ppo_kwargs)
         self.tensorboard_log, self.verbose, self.allow_other_env = tensorboard_log, int(verbose), allow_other_env
@@ -100,6 +108,7 @@ class GAILLearner:
                             gen_algo=self.gen_algo, reward_net=self.reward_net,
                             n_disc_updates_per_round=self.n_disc_updates_per_round,
                             gen_replay_buffer_capacity=self.gen_replay_buffer_capacity,
+                            gen_train_timesteps=self.gen_train_timesteps,
                             disc_opt_kwargs={"lr": self.disc_lr}, allow_variable_horizon=True,
                             custom_logger=self.logger)
         if self.normalizer is not None:
@@ -120,9 +129,10 @@ class GAILLearner:
 
     def learn(self, total_timesteps: int, callback: Union[None, BaseCallback, Callable[[int], Any]] = None,
               progress_bar: bool = False) -> "GAILLearner":
-        """Rounds of one generator rollout (``n_steps × n_envs`` env steps, PPO on the discriminator's reward)
-        and ``n_disc_updates_per_round`` discriminator updates, until at least ``total_timesteps`` env steps
-        have passed (as SB3's ``learn``: the last round completes, so it may overshoot by less than a round).
+        """Rounds of ``gen_train_timesteps`` generator env steps (default one rollout, ``n_steps × n_envs``; PPO
+        on the discriminator's reward) and ``n_disc_updates_per_round`` discriminator updates, until at least
+        ``total_timesteps`` env steps have passed (as SB3's ``learn``: the last round completes, so it may
+        overshoot by less than a round).
 
         :param callback: an SB3 callback (run inside the generator's PPO), or a function of the round number
             called after each round (``imitation``'s convention).
@@ -172,6 +182,7 @@ class GAILLearner:
             "n_demonstrations": self.n_demonstrations, "demo_batch_size": self.demo_batch_size,
             "n_disc_updates_per_round": self.n_disc_updates_per_round,
             "gen_replay_buffer_capacity": self.gen_replay_buffer_capacity, "disc_lr": self.disc_lr,
+            "gen_train_timesteps": self.gen_train_timesteps,
             "ppo_kwargs": self.ppo_kwargs, "num_timesteps": self.gen_algo.num_timesteps,
             "observation_space": self.gen_algo.observation_space, "action_space": self.gen_algo.action_space,
         }
@@ -191,6 +202,7 @@ class GAILLearner:
         data, params, env = read_learner_of(cls.method, path, device, env)
         settings = {k: data[k] for k in ("seed", "n_demonstrations", "demo_batch_size", "n_disc_updates_per_round",
                                           "gen_replay_buffer_capacity", "disc_lr")}
+        settings["gen_train_timesteps"] = data.get("gen_train_timesteps")  # absent from zips saved before it
         learner = cls(env, demonstrations=demonstrations, device=device, **{**settings, **data["ppo_kwargs"],
                                                                            **kwargs})
         learner.gen_algo.policy.load_state_dict(params["policy"])

@@ -12,6 +12,14 @@ what would change memorization:
 - ``n25``: the same with 25 demonstrations (about 23,000 expert transitions);
 - ``n4_1update``: 4 demonstrations and one discriminator update a round instead of 8 (a weaker discriminator).
 
+Memorization was not it (the first three rows: held-out expert transitions are accepted as often as the
+training ones).  The next suspect is how often the discriminator is updated per env step: here 8 updates every
+512-step PPO rollout, against ``imitation``'s tuned Walker2d setting of 16 updates every 16,384 generator steps
+(32 times fewer per env step).  So:
+
+- ``n4_imitation_rounds``: 4 demonstrations, rounds of 16,384 generator steps and 16 updates each (PPO's own
+  rollouts unchanged), for the comparison's 500k env steps.
+
 After training, the final discriminator (logit > 0 means "expert") judges three sets of transitions: the cell's
 own training demonstrations, 25 held-out expert episodes (the test split, env seeds no demonstration used), and 3
 episodes of the final policy itself (deterministic, evaluation env seeds).  Memorization shows as training
@@ -28,19 +36,22 @@ from typing import Any, Dict, List
 from runner.cells import Cell
 from runner.experiments import Experiment
 
-TASK, SEED, TIMESTEPS, EVAL_EVERY, N_EVAL, TAIL, N_POLICY_EPISODES = "Walker2d-v4", 0, 200_000, 50_000, 20, 3, 3
-#: variant name -> (demonstrations, GAIL overrides)
-VARIANTS: Dict[str, Any] = {"n4": (4, {}), "n25": (25, {}), "n4_1update": (4, {"n_disc_updates_per_round": 1})}
+TASK, SEED, EVAL_EVERY, N_EVAL, TAIL, N_POLICY_EPISODES = "Walker2d-v4", 0, 50_000, 20, 3, 3
+#: variant name -> (demonstrations, GAIL overrides, env steps)
+VARIANTS: Dict[str, Any] = {
+    "n4": (4, {}, 200_000), "n25": (25, {}, 200_000), "n4_1update": (4, {"n_disc_updates_per_round": 1}, 200_000),
+    "n4_imitation_rounds": (4, {"gen_train_timesteps": 16_384, "n_disc_updates_per_round": 16}, 500_000),
+}
 DISC_COLUMNS = ("disc_accepts_train_demos", "disc_accepts_heldout_expert", "disc_accepts_policy")
 
 
 def grid() -> List[Cell]:
-    return [Cell.make("gail_check", TASK, "gail", n, SEED, TIMESTEPS, overrides)
-            for n, overrides in VARIANTS.values()]
+    return [Cell.make("gail_check", TASK, "gail", n, SEED, timesteps, overrides)
+            for n, overrides, timesteps in VARIANTS.values()]
 
 
 def variant_of(n_demonstrations: int, overrides: Dict[str, Any]) -> str:
-    for name, (n, kwargs) in VARIANTS.items():
+    for name, (n, kwargs, _) in VARIANTS.items():
         if n == n_demonstrations and kwargs == overrides:
             return name
     return f"n{n_demonstrations} {overrides}"
@@ -114,11 +125,12 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
 
     from runner.experiments.ablation import last_evaluations
 
-    lines = [f"{TASK}, seed {SEED}, {TIMESTEPS:,} env steps, GAIL as in the comparison unless the variant says. "
+    lines = [f"{TASK}, seed {SEED}, GAIL as in the comparison unless the variant says. "
              f"Scaled return: mean of the last {TAIL} evaluations ({N_EVAL} unseen-seed episodes each). "
              "Discriminator columns: share of transitions the final discriminator calls expert (logit > 0).", "",
-             "| variant | package | scaled return | episode length | training demonstrations accepted | "
-             "held-out expert accepted | own policy accepted |", "|---|---|---:|---:|---:|---:|---:|"]
+             "| variant | package | env steps | scaled return | episode length | training demonstrations "
+             "accepted | held-out expert accepted | own policy accepted |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]
     cells: Dict[Any, List[Dict[str, str]]] = {}
     for r in rows:
         cells.setdefault((r["cell_id"], r["package"]), []).append(r)
@@ -128,6 +140,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
         overrides = json.loads(final["overrides"] or "{}")
         shares = " | ".join(f"{float(final[c]):.2f}" if final.get(c) else "—" for c in DISC_COLUMNS)
         lines.append(f"| {variant_of(int(final['n_demonstrations']), overrides)} | `{package}` | "
+                     f"{int(final['env_steps']):,} | "
                      f"{np.mean([float(r['scaled_return']) for r in tail]):.2f} | "
                      f"{np.mean([float(r['mean_length']) for r in tail]):.0f} | {shares} |")
     lines += ["", "Raw rows: `benchmarks/results/gail_check.csv`."]
