@@ -72,6 +72,18 @@ def test_killed_training_resumes_from_last_checkpoint(tmp_path):
     assert expert.model.num_timesteps == budget
 
 
+def test_a_checkpoint_removes_the_ones_a_kill_left_half_written(tmp_path):
+    run = ModeRun(tmp_path / "mode0")
+    model = _tiny_model("CartPole-v1", 0)
+    first = run.save_checkpoint(model)
+    half_written = tmp_path / "mode0" / "ckpt-000000064"
+    half_written.mkdir()
+    (half_written / "replay_buffer.pkl").write_bytes(b"partial")  # a kill mid-save: no latest pointer to it
+    model.num_timesteps = 128
+    second = run.save_checkpoint(model)
+    assert run.latest == second and not first.exists() and not half_written.exists()
+
+
 def test_finished_run_is_not_trained_again(tmp_path, monkeypatch):
     from sb3_contrib import TRPO
 

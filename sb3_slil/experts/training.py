@@ -108,10 +108,12 @@ class ModeRun:
             save_vecnormalize(checkpoint / "vecnormalize.npz", venv)
         for name, text in (extra or {}).items():
             (checkpoint / name).write_text(text)
-        previous = self.latest
         write_text_atomic(self.directory / "latest", checkpoint.name)
-        if previous is not None and previous != checkpoint:
-            shutil.rmtree(previous, ignore_errors=True)
+        # every other checkpoint goes: the previous one, and any a kill left half-written (an off-policy one
+        # holds its replay buffer: gigabytes for Humanoid)
+        for stale in self.directory.glob("ckpt-*"):
+            if stale != checkpoint and stale.is_dir():
+                shutil.rmtree(stale, ignore_errors=True)
         return checkpoint
 
 
