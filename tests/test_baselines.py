@@ -431,3 +431,17 @@ def test_env_settings_describe_the_vecenv_make_learner_builds():
     assert env_settings("gpril", "Walker2d-v4", n_envs=3) == (3, None)
     with pytest.raises(SLILInputError, match="known:"):
         env_settings("walk", "Walker2d-v4")
+
+
+def test_policy_kwargs_may_be_written_as_rl_zoo_writes_them(tmp_path):
+    """A sweep's overrides are JSON, so an activation comes as RL-Zoo's string, read without eval."""
+    import torch
+
+    learner = make_learner("gail", "CartPole-v1", n_demonstrations=2, device="cpu",
+                           **dict(TINY["gail"], policy_kwargs="dict(net_arch=[8], activation_fn=nn.ReLU)"))
+    assert learner.gen_algo.policy.activation_fn is torch.nn.ReLU
+    learner.save(tmp_path / "gail.zip")
+    assert load_learner("gail", tmp_path / "gail.zip", device="cpu").gen_algo.policy.activation_fn is torch.nn.ReLU
+    with pytest.raises(SLILInputError, match="unsupported expression"):
+        make_learner("gail", "CartPole-v1", n_demonstrations=2, device="cpu",
+                     **dict(TINY["gail"], policy_kwargs="dict(x=__import__('os').system('true'))"))

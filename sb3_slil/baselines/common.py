@@ -56,13 +56,17 @@ def ppo_settings(env_id: Optional[str], hyperparams: Dict[str, Any],
                  keep_slil_keys: bool = False) -> Tuple[Dict[str, Any], int, Any]:
     """(algorithm kwargs, n_envs, VecNormalize kwargs or None) for a PPO-based method on ``env_id``: the task's
     slil.yml entry (without SLIL's own keys unless ``keep_slil_keys``), then ``hyperparams`` (``n_envs`` and
-    ``normalize`` among them) on top."""
-    from sb3_slil.common.zoo_config import vecnormalize_kwargs
+    ``normalize`` among them) on top.  A ``policy_kwargs`` string is read as RL-Zoo reads its files'
+    (``"dict(net_arch=[64, 64], activation_fn=nn.ReLU)"``, without ``eval``), so a sweep's JSON overrides can
+    name an activation."""
+    from sb3_slil.common.zoo_config import parse_policy_kwargs, vecnormalize_kwargs
 
     config = task_config(env_id)
     dropped = set() if keep_slil_keys else set(slil_only_keys())
     kwargs = {k: v for k, v in (config.algo_kwargs if config else {}).items() if k not in dropped}
     kwargs.update(hyperparams)
+    if isinstance(kwargs.get("policy_kwargs"), str):
+        kwargs["policy_kwargs"] = parse_policy_kwargs(kwargs["policy_kwargs"], "policy_kwargs")
     n_envs = positive_int(kwargs.pop("n_envs", config.n_envs if config else 1), "n_envs")
     normalize = config.normalize_kwargs if config else None
     if "normalize" in kwargs:

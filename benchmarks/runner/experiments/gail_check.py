@@ -20,6 +20,15 @@ training ones).  The next suspect is how often the discriminator is updated per 
 - ``n4_imitation_rounds``: 4 demonstrations, rounds of 16,384 generator steps and 16 updates each (PPO's own
   rollouts unchanged), for the comparison's 500k env steps.
 
+That did not help either (0.18 at 500k).  What is left is ``imitation``'s whole tuned Walker2d setting, PPO's
+included, over more env steps:
+
+- ``n4_imitation_ppo``: 4 demonstrations, ``imitation``'s ``example_gail_seals_walker_best_hp_eval`` settings
+  (8 envs × 2,048 steps a round, 16 discriminator updates, PPO batch 128, 20 epochs, learning rate 1.94e-5,
+  γ 0.98, λ 0.92, clip 0.4, entropy 7.6e-4, value coefficient 0.62, gradient norm 0.6, 64×64 ReLU networks),
+  2M env steps (a fifth of its 10M).  Observations stay normalized by slil.yml's VecNormalize where
+  ``imitation`` has a normalizing feature extractor.
+
 After training, the final discriminator (logit > 0 means "expert") judges three sets of transitions: the cell's
 own training demonstrations, 25 held-out expert episodes (the test split, env seeds no demonstration used), and 3
 episodes of the final policy itself (deterministic, evaluation env seeds).  Memorization shows as training
@@ -41,6 +50,11 @@ TASK, SEED, EVAL_EVERY, N_EVAL, TAIL, N_POLICY_EPISODES = "Walker2d-v4", 0, 50_0
 VARIANTS: Dict[str, Any] = {
     "n4": (4, {}, 200_000), "n25": (25, {}, 200_000), "n4_1update": (4, {"n_disc_updates_per_round": 1}, 200_000),
     "n4_imitation_rounds": (4, {"gen_train_timesteps": 16_384, "n_disc_updates_per_round": 16}, 500_000),
+    "n4_imitation_ppo": (4, {"n_envs": 8, "n_steps": 2048, "batch_size": 128, "n_epochs": 20,
+                             "learning_rate": 1.94e-5, "gamma": 0.98, "gae_lambda": 0.92, "clip_range": 0.4,
+                             "ent_coef": 7.6e-4, "vf_coef": 0.62, "max_grad_norm": 0.6,
+                             "policy_kwargs": "dict(net_arch=[64, 64], activation_fn=nn.ReLU)",
+                             "n_disc_updates_per_round": 16}, 2_000_000),
 }
 DISC_COLUMNS = ("disc_accepts_train_demos", "disc_accepts_heldout_expert", "disc_accepts_policy")
 
