@@ -528,7 +528,7 @@ def test_gail_check_discriminator_shares_follow_its_logits_and_the_report_names_
     from sb3_slil.baselines import make_learner
     from sb3_slil.experts import load_demonstrations
 
-    assert [gail_check.variant_of(c.n_demonstrations, c.kwargs) for c in gail_check.grid()] == list(
+    assert [gail_check.variant_of(c.n_demonstrations, c.kwargs, c.timesteps) for c in gail_check.grid()] == list(
         gail_check.VARIANTS)
     learner = make_learner("gail", "sb3_slil/Reacher1-v0", n_demonstrations=2, device="cpu", n_envs=1, n_steps=64,
                            batch_size=64, n_epochs=1, demo_batch_size=64, policy_kwargs={"net_arch": [8]})
@@ -542,7 +542,8 @@ def test_gail_check_discriminator_shares_follow_its_logits_and_the_report_names_
         with torch.no_grad():
             last.bias.fill_(bias)
         assert gail_check.accepted_share(learner, demos + mine) == expected
-    common = {"cell_id": "c1", "package": "p", "n_demonstrations": "4", "mean_length": "200"}
+    common = {"cell_id": "c1", "package": "p", "n_demonstrations": "4", "mean_length": "200",
+              "timesteps": "200000"}
     rows = [dict(common, env_steps=str(s), scaled_return=str(v), overrides="{}")
             for s, v in ((50_000, .1), (99_840, .9), (100_352, .2))]  # 99,840: a near-duplicate, left out
     rows[-1].update(dict(zip(gail_check.DISC_COLUMNS, ("0.99", "0.1", "0.0"), strict=True)))

@@ -28,6 +28,8 @@ included, over more env steps:
   γ 0.98, λ 0.92, clip 0.4, entropy 7.6e-4, value coefficient 0.62, gradient norm 0.6, 64×64 ReLU networks),
   2M env steps (a fifth of its 10M).  Observations stay normalized by slil.yml's VecNormalize where
   ``imitation`` has a normalizing feature extractor.
+- ``n4_imitation_ppo_10m``: the same for ``imitation``'s own 10M env steps (2M gave 0.15, still rising slowly):
+  whether GAIL reaches the published level at all on this stack (about 2.5 CPU-hours).
 
 After training, the final discriminator (logit > 0 means "expert") judges three sets of transitions: the cell's
 own training demonstrations, 25 held-out expert episodes (the test split, env seeds no demonstration used), and 3
@@ -56,6 +58,7 @@ VARIANTS: Dict[str, Any] = {
                              "policy_kwargs": "dict(net_arch=[64, 64], activation_fn=nn.ReLU)",
                              "n_disc_updates_per_round": 16}, 2_000_000),
 }
+VARIANTS["n4_imitation_ppo_10m"] = (4, VARIANTS["n4_imitation_ppo"][1], 10_000_000)
 DISC_COLUMNS = ("disc_accepts_train_demos", "disc_accepts_heldout_expert", "disc_accepts_policy")
 
 
@@ -64,9 +67,9 @@ def grid() -> List[Cell]:
             for n, overrides, timesteps in VARIANTS.values()]
 
 
-def variant_of(n_demonstrations: int, overrides: Dict[str, Any]) -> str:
-    for name, (n, kwargs, _) in VARIANTS.items():
-        if n == n_demonstrations and kwargs == overrides:
+def variant_of(n_demonstrations: int, overrides: Dict[str, Any], timesteps: int) -> str:
+    for name, (n, kwargs, steps) in VARIANTS.items():
+        if (n, kwargs, steps) == (n_demonstrations, overrides, timesteps):
             return name
     return f"n{n_demonstrations} {overrides}"
 
@@ -148,12 +151,20 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     cells: Dict[Any, List[Dict[str, str]]] = {}
     for r in rows:
         cells.setdefault((r["cell_id"], r["package"]), []).append(r)
-    for (_, package), group in sorted(cells.items(), key=lambda kv: kv[1][0]["cell_id"]):
+    order = {name: i for i, name in enumerate(VARIANTS)}
+
+    def position(group):
+        r = group[0]
+        name = variant_of(int(r["n_demonstrations"]), json.loads(r["overrides"] or "{}"), int(r["timesteps"]))
+        return order.get(name, len(order)), r["cell_id"]
+
+    for (_, package), group in sorted(cells.items(), key=lambda kv: position(kv[1])):
         tail = last_evaluations(group, TAIL, min_gap=EVAL_EVERY // 2)
         final = tail[-1]
         overrides = json.loads(final["overrides"] or "{}")
         shares = " | ".join(f"{float(final[c]):.2f}" if final.get(c) else "—" for c in DISC_COLUMNS)
-        lines.append(f"| {variant_of(int(final['n_demonstrations']), overrides)} | `{package}` | "
+        variant = variant_of(int(final["n_demonstrations"]), overrides, int(final["timesteps"]))
+        lines.append(f"| {variant} | `{package}` | "
                      f"{int(final['env_steps']):,} | "
                      f"{np.mean([float(r['scaled_return']) for r in tail]):.2f} | "
                      f"{np.mean([float(r['mean_length']) for r in tail]):.0f} | {shares} |")
