@@ -77,17 +77,14 @@ def variant_of(n_demonstrations: int, overrides: Dict[str, Any], timesteps: int)
 def accepted_share(learner, trajectories) -> float:
     """Share of the transitions of ``trajectories`` (raw states, as the discriminator sees them) that the GAIL
     learner's discriminator calls expert (logit > 0)."""
-    import numpy as np
     import torch as th
+    from imitation.data.rollout import flatten_trajectories
     from imitation.util import networks
 
-    obs = np.concatenate([t.obs[:-1] for t in trajectories])
-    next_obs = np.concatenate([t.obs[1:] for t in trajectories])
-    acts = np.concatenate([t.acts for t in trajectories])
-    dones = np.concatenate([np.arange(len(t.acts)) == len(t.acts) - 1 for t in trajectories])
+    batch = flatten_trajectories(list(trajectories))
     net = learner.trainer.reward_train
     with networks.evaluating(net), th.no_grad():
-        tensors = net.preprocess(obs, acts, next_obs, dones)
+        tensors = net.preprocess(batch.obs, batch.acts, batch.next_obs, batch.dones)
         logits = learner.trainer.logits_expert_is_high(*tensors)
     return float((logits > 0).float().mean())
 
