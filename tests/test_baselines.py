@@ -17,7 +17,8 @@ TINY = {
     "kde": dict(PPO_TINY, lambda_gate=1),
     "dril": dict(PPO_TINY, ensemble_epochs=3),
     "pwil_ppo": PPO_TINY,
-    "pwil": dict(policy_kwargs={"net_arch": [16]}, learning_starts=64, buffer_size=1000, batch_size=64),
+    "pwil": dict(policy_kwargs={"net_arch": [16]}, learning_starts=64, buffer_size=1000, batch_size=64,
+                 expert_transitions=200),
     "gpril": dict(n_steps=64, predecessor_steps=5, policy_steps=5, flow_transforms=2, predecessor_net_arch=[16],
                   policy_kwargs={"net_arch": [16]}),
 }
@@ -294,6 +295,39 @@ def test_pwil_round_trip(method, env_id, tmp_path):
 def test_pwil_with_sac_refuses_discrete_actions():
     with pytest.raises(SLILInputError, match="needs Box actions.*use pwil_ppo"):
         make_learner("pwil", "CartPole-v1", device="cpu", **TINY["pwil"])
+
+
+def test_pwil_with_sac_starts_from_a_replay_buffer_of_expert_transitions_at_the_top_reward():
+    """The paper's reference code prefills D4PG's replay with expert transitions at reward α: the critic must see
+    where PWIL's reward is before the agent finds it."""
+    trajectories = load_demonstrations("Walker2d-v4", n=2)
+    n = sum(len(t.acts) for t in trajectories) + 10  # one full pass, then the first 10 again
+    learner = make_learner("pwil", "Walker2d-v4", n_demonstrations=2, device="cpu",
+                           **dict(TINY["pwil"], buffer_size=n + 100, expert_transitions=n))
+    buffer = learner.replay_buffer
+    assert buffer.size() == n
+    obs = np.concatenate([t.obs[:-1] for t in trajectories])
+    next_obs = np.concatenate([t.obs[1:] for t in trajectories])
+    order = np.r_[np.arange(len(obs)), np.arange(10)]
+    np.testing.assert_allclose(buffer.observations[:n, 0], obs[order], rtol=1e-6)
+    np.testing.assert_allclose(buffer.next_observations[:n, 0], next_obs[order], rtol=1e-6)
+    acts = np.concatenate([t.acts for t in trajectories])[order]
+    np.testing.assert_allclose(buffer.actions[:n, 0], learner.policy.scale_action(acts), rtol=1e-6)
+    assert np.all(buffer.rewards[:n] == 5.0)
+    assert sorted(len(t.acts) for t in trajectories) == [661, 1000]  # one of each kind
+    # only a demonstration shorter than the time limit ended by termination; a full one bootstraps
+    ends = np.cumsum([len(t.acts) for t in trajectories]) - 1
+    expected = np.zeros(n, dtype=bool)
+    for end, t in zip(ends, trajectories, strict=True):
+        expected[end] = len(t.acts) < 1000
+    np.testing.assert_array_equal(buffer.dones[:n, 0].astype(bool), expected)
+    assert make_learner("pwil", "Walker2d-v4", n_demonstrations=2, device="cpu",
+                        **dict(TINY["pwil"], expert_transitions=0)).replay_buffer.size() == 0
+    with pytest.raises(SLILInputError, match=r"expert_transitions=2000 does not fit the replay buffer \("):
+        make_learner("pwil", "Walker2d-v4", n_demonstrations=2, device="cpu",
+                     **dict(TINY["pwil"], expert_transitions=2000))
+    with pytest.raises(SLILInputError, match="expert_transitions must be an integer >= 0, got -1"):
+        make_learner("pwil", "Walker2d-v4", device="cpu", **dict(TINY["pwil"], expert_transitions=-1))
 
 
 def _greedy_reference(atoms, weights, x, mass):

@@ -499,6 +499,27 @@ def test_baseline_cells_resume_from_their_checkpoint_as_if_never_stopped(tmp_pat
         [{k: v for k, v in r.items() if k not in drop} for r in straight]
 
 
+def test_an_off_policy_cell_keeps_its_replay_buffer_from_chunk_to_chunk(tmp_path):
+    """Each chunk reopens its learner from the checkpoint: PWIL's SAC must go on with every transition so far
+    (200 prefilled expert transitions + 2 chunks of 128 env steps), not with a fresh buffer each chunk."""
+    import importlib.util
+
+    from runner.train import train_learner_cell
+
+    from sb3_slil.baselines import load_learner
+    from sb3_slil.experts.training import ModeRun, restore_replay_buffer
+
+    spec = importlib.util.spec_from_file_location("baseline_settings", Path(__file__).parent / "test_baselines.py")
+    tiny = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tiny)
+    cell = Cell.make("comparison", "sb3_slil/Reacher1-v0", "pwil", 2, 0, 256, tiny.TINY["pwil"])
+    assert [r["env_steps"] for r in train_learner_cell(cell, tmp_path, 128, 2)] == [128, 256]
+    latest = ModeRun(tmp_path / "run").latest
+    learner = load_learner("pwil", latest / "model.zip", device="cpu")
+    assert restore_replay_buffer(learner, latest)
+    assert learner.replay_buffer.size() == 200 + 256
+
+
 def test_comparison_grid_runs_every_method_of_the_interface_and_bc_once():
     from sb3_slil.baselines import METHODS
 
@@ -553,6 +574,46 @@ def test_gail_check_discriminator_shares_follow_its_logits_and_the_report_names_
     text = (tmp_path / "RESULTS.md").read_text()
     assert "| n4 | `p` | 100,352 | 0.15 | 200 | 0.99 | 0.10 | 0.00 |" in text
     assert "| n4_1update | `p` | 1 | 0.50 | 200 | — | — | — |" in text
+
+
+def test_pwil_check_scores_an_episode_as_the_reward_wrapper_paid_it_and_the_report_names_variants(tmp_path):
+    import numpy as np
+    from imitation.data.types import Trajectory
+    from runner.experiments import pwil_check
+
+    from sb3_slil.baselines import make_learner
+    from sb3_slil.experts import load_demonstrations
+
+    assert [pwil_check.variant_of(c.method, c.kwargs, c.timesteps) for c in pwil_check.grid()] == list(
+        pwil_check.VARIANTS)
+    learner = make_learner("pwil_ppo", "sb3_slil/Reacher1-v0", n_demonstrations=2, device="cpu", n_envs=1,
+                           n_steps=64, batch_size=64, n_epochs=1, policy_kwargs={"net_arch": [8]})
+    wrapper = learner.reward_wrapper
+    # one episode of random actions through the wrapper, as training steps it: what it paid each step
+    wrapper.seed(3)
+    obs, states, actions, paid, done = wrapper.reset(), [], [], [], False
+    rng = np.random.default_rng(0)
+    while not done:
+        action = rng.uniform(-1, 1, size=(1, 2)).astype(np.float32)
+        states.append(obs[0])
+        actions.append(action[0])
+        obs, reward, dones, _ = wrapper.step(action)
+        paid.append(reward[0])
+        done = bool(dones[0])
+    episode = Trajectory(np.array(states + [states[-1]]), np.array(actions), None, terminal=True)
+    np.testing.assert_allclose(wrapper.episode_rewards(episode), paid, rtol=1e-6)
+    demos = load_demonstrations("sb3_slil/Reacher1-v0", n=2)
+    assert pwil_check.mean_step_reward(wrapper, demos) > 5 * pwil_check.mean_step_reward(wrapper, [episode])
+    common = {"cell_id": "c1", "package": "p", "method": "pwil_ppo", "mean_length": "300", "timesteps": "200000"}
+    rows = [dict(common, env_steps=str(s), scaled_return=str(v), overrides="{}")
+            for s, v in ((100_352, .1), (150_016, .2), (200_192, .3))]
+    rows[-1].update(dict(zip(pwil_check.REWARD_COLUMNS, ("2.4", "2.0", "0.1"), strict=True)))
+    rows.append(dict(common, cell_id="c2", method="pwil", env_steps="1", scaled_return="0.5", timesteps="100000",
+                     overrides='{"expert_transitions": 0}'))
+    pwil_check.report(rows, tmp_path)
+    text = (tmp_path / "RESULTS.md").read_text()
+    assert "| ppo | `p` | 200,192 | 0.20 | 300 | 2.40 | 2.00 | 0.10 |" in text
+    assert "| sac_no_prefill | `p` | 1 | 0.50 | 300 | — | — | — |" in text
 
 
 def test_tail_means_leave_out_a_near_duplicate_last_evaluation():

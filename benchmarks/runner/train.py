@@ -68,7 +68,8 @@ def _evaluation_row(learner, cell: Cell, n_eval: int, eval_seeds: List[int], tra
 
 def _train_in_chunks(cell: Cell, workdir: Path, eval_every: int, n_eval: int, n_envs: int,
                      open_learner: Callable[[int, Optional[Path], str], Any],
-                     learn: Callable[[Any, int], Any]) -> List[Dict[str, Any]]:
+                     learn: Callable[[Any, int], Any],
+                     save: Optional[Callable[[Any, Path], None]] = None) -> List[Dict[str, Any]]:
     """The chunk loop every trained cell shares: each chunk of ``eval_every`` env steps opens the learner (fresh,
     or from the last checkpoint) with env seeds from (cell seed, chunk), trains to the chunk's end, evaluates and
     checkpoints model, VecNormalize statistics and the curve together.
@@ -76,7 +77,10 @@ def _train_in_chunks(cell: Cell, workdir: Path, eval_every: int, n_eval: int, n_
     :param open_learner: ``open_learner(train_seed, checkpoint or None, tensorboard_dir)`` -> a learner ready
         to train, its envs seeded from ``train_seed``.
     :param learn: ``learn(learner, env_steps)`` trains that many more env steps.
+    :param save: ``save(learner, model_path)`` writes what the next chunk's ``open_learner`` reads back; default
+        the learner's own ``save``.
     """
+    import functools
     import time
 
     from sb3_slil.experts.training import ModeRun
@@ -95,7 +99,8 @@ def _train_in_chunks(cell: Cell, workdir: Path, eval_every: int, n_eval: int, n_
         learn(learner, max(target - learner.num_timesteps, 1))
         train_s = time.perf_counter() - start + (curve[-1]["train_s"] if curve else 0.0)
         curve.append(_evaluation_row(learner, cell, n_eval, eval_seeds, train_s))
-        run.save_checkpoint(learner, extra={CURVE: json.dumps(curve, indent=1)}, save=learner.save)
+        run.save_checkpoint(learner, extra={CURVE: json.dumps(curve, indent=1)},
+                            save=learner.save if save is None else functools.partial(save, learner))
         env = learner.get_env() if hasattr(learner, "get_env") else getattr(learner, "env", None)
         if env is not None:
             env.close()
@@ -157,6 +162,7 @@ def train_learner_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) 
     from sb3_slil.baselines import METHODS, env_settings, load_learner, make_learner
     from sb3_slil.baselines.common import make_env
     from sb3_slil.experts.storage import restore_vecnormalize
+    from sb3_slil.experts.training import restore_replay_buffer, save_replay_buffer
 
     n_envs, normalize = env_settings(cell.method, cell.task, **cell.kwargs)
     module, _, class_name = METHODS[cell.method]
@@ -177,6 +183,9 @@ def train_learner_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) 
             if normalize is not None:
                 restore_vecnormalize(latest / "vecnormalize.npz", venv)
             model = load_learner(cell.method, latest / "model.zip", env=venv, **common)
+            # every chunk reopens its learner: an off-policy one (PWIL's SAC) goes on with the transitions of
+            # all chunks before, as one unbroken run would
+            restore_replay_buffer(model, latest)
         _reseed(model, seed)
         return model
 
@@ -185,7 +194,11 @@ def train_learner_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) 
             return learner.learn(steps, reset_num_timesteps=False, tb_log_name=cell.method)
         return learner.learn(steps)
 
-    return _train_in_chunks(cell, workdir, eval_every, n_eval, n_envs, open_learner, learn)
+    def save(learner, path: Path) -> None:
+        learner.save(path)
+        save_replay_buffer(learner, path.parent)
+
+    return _train_in_chunks(cell, workdir, eval_every, n_eval, n_envs, open_learner, learn, save)
 
 
 def train_bc_cell(cell: Cell, n_eval: int, epochs: int) -> Dict[str, Any]:

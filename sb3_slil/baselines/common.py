@@ -23,6 +23,12 @@ def positive_int(value: Any, name: str) -> int:
     return int(value)
 
 
+def non_negative_int(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise SLILInputError(f"{name} must be an integer >= 0, got {value!r}")
+    return int(value)
+
+
 def positive_float(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not 0 < value < float("inf"):
         raise SLILInputError(f"{name} must be a finite number > 0, got {value!r}")
@@ -243,5 +249,6 @@ def expert_pairs(trajectories: Sequence) -> Tuple[np.ndarray, np.ndarray]:
 
 
 __all__ = ["env_id_of", "expert_pairs", "find_normalize", "imitation_logger", "install_beneath_normalize",
-           "load_demonstrations", "make_env", "positive_float", "positive_int", "ppo_settings", "read_learner",
-           "read_learner_of", "save_learner", "slil_only_keys", "StateActionRewardVecWrapper", "task_config"]
+           "load_demonstrations", "make_env", "non_negative_int", "positive_float", "positive_int", "ppo_settings",
+           "read_learner", "read_learner_of", "save_learner", "slil_only_keys", "StateActionRewardVecWrapper",
+           "task_config"]

@@ -83,6 +83,7 @@ from sb3_slil.baselines.common import (
     imitation_logger,
     load_demonstrations,
     make_env,
+    non_negative_int,
     positive_float,
     positive_int,
     read_learner_of,
@@ -475,9 +476,7 @@ class GPRIL:
             ``predict``).
         :param progress_bar: SB3's progress bar over the env steps.
         """
-        if isinstance(total_timesteps, bool) or not isinstance(total_timesteps, (int, np.integer)) \
-                or total_timesteps < 0:
-            raise SLILInputError(f"total_timesteps must be an integer >= 0, got {total_timesteps!r}")
+        non_negative_int(total_timesteps, "total_timesteps")
         start, started = self.num_timesteps, time.time()
         goal = start + total_timesteps
         callback = self._init_callback(callback, progress_bar)

@@ -17,7 +17,8 @@ time limit (``spec.max_episode_steps``) unless ``horizon=`` says otherwise.  The
 (s_t, a_t), the state the action is taken in (as the paper's reference code does; for the state-only variant too).
 
 Learners: :class:`PWILSAC` (``pwil``) — SB3 SAC, the faithful stand-in for the paper's off-policy D4PG learner,
-with RL-Zoo's SAC settings for the task's entry (Box actions only); :class:`PWILPPO` (``pwil_ppo``) — PPO with
+with RL-Zoo's SAC settings for the task's entry (Box actions only) and, as the paper's reference code, a replay
+buffer prefilled with 50,000 expert transitions at reward α; :class:`PWILPPO` (``pwil_ppo``) — PPO with
 SLIL's PPO settings for the task: our comparison setting, not the paper's.  The paper also subsamples each
 demonstration (one transition in 20); ``subsample=1`` (the default) keeps every transition, as the other
 methods here see them.
@@ -40,6 +41,7 @@ from sb3_slil.baselines.common import (
     install_beneath_normalize,
     load_demonstrations,
     make_env,
+    non_negative_int,
     positive_float,
     positive_int,
     ppo_settings,
@@ -152,6 +154,16 @@ class VecPWILReward(StateActionRewardVecWrapper):
         return scored
 
 
+    def episode_rewards(self, trajectory) -> np.ndarray:
+        """The reward each step of one whole episode (a ``Trajectory``: states, actions) gets from a fresh
+        coupling, as an agent's episode would in training: for judging what the reward says of any behaviour."""
+        rewarder = PWILRewarder(self.rewarders[0].atoms, self.rewarders[0].horizon, self.rewarders[0].alpha,
+                                self.rewarders[0].beta)
+        acts = trajectory.acts if self.use_actions else None
+        x = (_features(trajectory.obs[:len(trajectory.acts)], acts, self.action_space) - self.mean) / self.std
+        return np.array([rewarder.reward(row) for row in x])
+
+
 class _PWILSetup:
     """What both PWIL learners add to their SB3 algorithm: demonstrations, atoms and the reward wrapper.
 
@@ -188,7 +200,10 @@ class _PWILSetup:
         super()._setup_model()
         self.reward_wrapper = None
         if self.env is not None:
-            self._setup_imitation(self.env)
+            self._after_setup(self._setup_imitation(self.env))
+
+    def _after_setup(self, trajectories: List) -> None:
+        """What a learner does with the demonstrations once its reward is installed (SAC: its replay buffer)."""
 
     def _env_horizon(self, env: VecEnv) -> int:
         if self.horizon is not None:
@@ -202,7 +217,8 @@ class _PWILSetup:
             raise SLILInputError("PWIL needs the episode length T: the env has no time limit, pass horizon=")
         return int(steps)
 
-    def _setup_imitation(self, env: VecEnv) -> None:
+    def _setup_imitation(self, env: VecEnv) -> List:
+        """Install the reward beneath VecNormalize (once); return the demonstrations it was built from."""
         trajectories = load_demonstrations(self.demonstrations, env_id_of(env), self.observation_space,
                                            self.action_space, self.n_demonstrations, self.allow_other_env)
         obs, acts = expert_pairs([t for t in trajectories])
@@ -215,11 +231,12 @@ class _PWILSetup:
         while isinstance(inner, VecEnvWrapper):
             if isinstance(inner, VecPWILReward):
                 self.reward_wrapper = inner
-                return
+                return trajectories
             inner = inner.venv
         top, self.reward_wrapper = install_beneath_normalize(env, lambda raw: VecPWILReward(
             raw, (atoms - mean) / std, mean, std, horizon, self.use_actions, self.alpha, self.beta))
         self.env = top
+        return trajectories
 
     def set_env(self, env, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
@@ -235,8 +252,49 @@ class PWILPPO(_PWILSetup, PPO):
 
 
 class PWILSAC(_PWILSetup, SAC):
-    """SAC on PWIL's reward (``pwil``: the stand-in for the paper's D4PG; Box actions only).  Arguments: those
-    of :class:`_PWILSetup`, then SAC's."""
+    """SAC on PWIL's reward (``pwil``: the stand-in for the paper's D4PG; Box actions only).
+
+    As the paper's reference code does for D4PG, the replay buffer starts with ``expert_transitions`` expert
+    transitions (its 50,000) at the reward's maximum α, so that the critic learns where the reward is before the
+    agent ever visits it: PWIL's reward is near 0 away from the expert (α·exp(−β·T/√d·c) with the coupling cost c
+    of a step), which an agent exploring from scratch rarely leaves.  The prefill cycles through the
+    demonstrations' transitions in order; the reference code prefills from the subsampled demonstrations (whose
+    "next state" is then 20 steps on), ours uses each transition's true next state.  A demonstration shorter
+    than T ended by termination, so its last transition is stored as terminal; a full-length one was cut by the
+    time limit and bootstraps.  The buffer is filled when the model is set up (and so again after ``load``; keep
+    a run's own buffer with SB3's ``save_replay_buffer`` / ``load_replay_buffer``).
+
+    :param expert_transitions: expert transitions put into the replay buffer at set-up (0: none).
+    Other arguments: those of :class:`_PWILSetup`, then SAC's.
+    """
+
+    def __init__(self, policy, env, expert_transitions: int = 50_000, **kwargs):
+        self.expert_transitions = non_negative_int(expert_transitions, "expert_transitions")
+        super().__init__(policy, env, **kwargs)
+
+    def _after_setup(self, trajectories: List) -> None:
+        if self.expert_transitions == 0:
+            return
+        if self.expert_transitions > self.buffer_size:
+            raise SLILInputError(f"expert_transitions={self.expert_transitions} does not fit the replay buffer "
+                                 f"(buffer_size={self.buffer_size})")
+        horizon = self._env_horizon(self.env)
+        obs, next_obs, acts, dones = [], [], [], []
+        for t in trajectories:
+            obs.append(t.obs[:-1])
+            next_obs.append(t.obs[1:])
+            acts.append(t.acts)
+            done = np.zeros(len(t.acts), dtype=bool)
+            done[-1] = len(t.acts) < horizon
+            dones.append(done)
+        order = np.resize(np.arange(sum(len(a) for a in acts)), self.expert_transitions)  # cycles, in order
+        obs, next_obs = np.concatenate(obs)[order], np.concatenate(next_obs)[order]
+        acts, dones = self.policy.scale_action(np.concatenate(acts)[order]), np.concatenate(dones)[order]
+        n = self.n_envs  # SB3's buffer takes one row per env at a time
+        for start in range(0, len(order) - n + 1, n):
+            rows = slice(start, start + n)
+            self.replay_buffer.add(obs[rows], next_obs[rows], acts[rows], np.full(n, self.alpha, np.float32),
+                                   dones[rows], [{} for _ in range(n)])
 
 
 def sac_settings(env_id: Optional[str], hyperparams: Dict[str, Any]):

@@ -118,11 +118,28 @@ class ModeRun:
 
 
 def _save_with_replay_buffer(model, path: Path) -> None:
+    save_model(model, path)
+    save_replay_buffer(model, path.parent)
+
+
+def save_replay_buffer(model, checkpoint: Path) -> None:
+    """Write an off-policy model's replay buffer into its checkpoint folder (nothing for an on-policy one)."""
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-    save_model(model, path)
     if isinstance(model, OffPolicyAlgorithm):
-        model.save_replay_buffer(path.parent / REPLAY_BUFFER)
+        model.save_replay_buffer(Path(checkpoint) / REPLAY_BUFFER)
+
+
+def restore_replay_buffer(model, checkpoint: Path) -> bool:
+    """Load an off-policy model's replay buffer from its checkpoint folder; whether there was one.  Without it a
+    resumed SAC would go on learning from a handful of fresh transitions."""
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+    buffer = Path(checkpoint) / REPLAY_BUFFER
+    if not (isinstance(model, OffPolicyAlgorithm) and buffer.is_file()):
+        return False
+    model.load_replay_buffer(buffer)
+    return True
 
 
 def _make_venv(env_id: str, env_kwargs: Dict[str, Any], n_envs: int, seed: int,
@@ -136,8 +153,6 @@ def _make_venv(env_id: str, env_kwargs: Dict[str, Any], n_envs: int, seed: int,
 def train_mode(task: Task, mode_index: int, run: ModeRun, n_timesteps: int, seed: int,
                checkpoint_every: int, progress_bar: bool, verbose: int = 0):
     """Train (or resume, or skip when done) one mode's expert; returns the run's last checkpoint."""
-    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-
     if run.latest is not None and run.done_steps() >= n_timesteps:
         return run.latest  # finished; a larger budget than before resumes from the last checkpoint
     algo = expert_algorithms()[task.expert_algo]
@@ -150,9 +165,7 @@ def train_mode(task: Task, mode_index: int, run: ModeRun, n_timesteps: int, seed
         if normalize_kwargs is not None:
             restore_vecnormalize(latest / "vecnormalize.npz", venv)
         model = algo.load(latest / "model.zip", env=venv, device="cpu")
-        if isinstance(model, OffPolicyAlgorithm) and (latest / REPLAY_BUFFER).is_file():
-            # without its buffer SAC would restart learning from a handful of fresh transitions
-            model.load_replay_buffer(latest / REPLAY_BUFFER)
+        restore_replay_buffer(model, latest)
         print(f"resuming {task.env_id} mode {mode_index} from {latest} ({model.num_timesteps} steps done)")
     remaining = n_timesteps - model.num_timesteps
     if remaining > 0:
