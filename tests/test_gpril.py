@@ -243,3 +243,24 @@ def test_demonstrations_of_another_env_are_refused():
         make_learner("gpril", "CartPole-v1", demonstrations=reacher, device="cpu", **TINY)
     with pytest.raises(SLILInputError, match="made for sb3_slil/Reacher2-v0, not sb3_slil/Reacher1-v0"):
         make_learner("gpril", "sb3_slil/Reacher1-v0", demonstrations="sb3_slil/Reacher2-v0", device="cpu", **TINY)
+
+
+def test_replay_buffer_round_trips_without_pickle_and_cuts_the_episode_it_was_saved_in(tmp_path):
+    rng = np.random.default_rng(0)
+    replay = PredecessorReplay(10, 2, 3, (1,), np.float32)
+    for _ in range(7):  # wraps around: 5 rows of 2 envs
+        replay.add(rng.normal(size=(2, 3)), rng.normal(size=(2, 1)), rng.normal(size=(2, 3)), np.zeros(2, bool))
+    path = tmp_path / "replay_buffer.npz"
+    replay.save(path)
+    back = PredecessorReplay(10, 2, 3, (1,), np.float32)
+    back.load(path)
+    assert (back.pos, back.full, len(back)) == (replay.pos, replay.full, len(replay))
+    for key in ("obs", "next_obs", "actions"):
+        np.testing.assert_array_equal(getattr(back, key), getattr(replay, key))
+    # the env is reset before the next transition: the saved head ends its episode, nothing else changes
+    expected = replay.dones.copy()
+    expected[replay.pos - 1] = True
+    np.testing.assert_array_equal(back.dones, expected)
+    with pytest.raises(SLILInputError, match=r"replay buffer .*replay_buffer.npz: obs has shape \(5, 2, 3\), this "
+                                             r"learner's buffer \(3, 2, 3\)"):
+        PredecessorReplay(6, 2, 3, (1,), np.float32).load(path)

@@ -499,9 +499,11 @@ def test_baseline_cells_resume_from_their_checkpoint_as_if_never_stopped(tmp_pat
         [{k: v for k, v in r.items() if k not in drop} for r in straight]
 
 
-def test_an_off_policy_cell_keeps_its_replay_buffer_from_chunk_to_chunk(tmp_path):
-    """Each chunk reopens its learner from the checkpoint: PWIL's SAC must go on with every transition so far
-    (200 prefilled expert transitions + 2 chunks of 128 env steps), not with a fresh buffer each chunk."""
+@pytest.mark.parametrize("method, task, transitions", [("pwil", "sb3_slil/Reacher1-v0", 200 + 256),
+                                                       ("gpril", "CartPole-v1", 256)])
+def test_a_cell_with_a_replay_buffer_keeps_it_from_chunk_to_chunk(tmp_path, method, task, transitions):
+    """Each chunk reopens its learner from the checkpoint: PWIL's SAC (200 prefilled expert transitions) and
+    GPRIL must go on with every transition of the 2 chunks of 128 env steps, not with a fresh buffer each chunk."""
     import importlib.util
 
     from runner.train import train_learner_cell
@@ -512,12 +514,13 @@ def test_an_off_policy_cell_keeps_its_replay_buffer_from_chunk_to_chunk(tmp_path
     spec = importlib.util.spec_from_file_location("baseline_settings", Path(__file__).parent / "test_baselines.py")
     tiny = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tiny)
-    cell = Cell.make("comparison", "sb3_slil/Reacher1-v0", "pwil", 2, 0, 256, tiny.TINY["pwil"])
+    cell = Cell.make("comparison", task, method, 2, 0, 256, tiny.TINY[method])
     assert [r["env_steps"] for r in train_learner_cell(cell, tmp_path, 128, 2)] == [128, 256]
     latest = ModeRun(tmp_path / "run").latest
-    learner = load_learner("pwil", latest / "model.zip", device="cpu")
+    learner = load_learner(method, latest / "model.zip", device="cpu")
     assert restore_replay_buffer(learner, latest)
-    assert learner.replay_buffer.size() == 200 + 256
+    buffer = learner.replay_buffer if method == "pwil" else learner.replay
+    assert (buffer.size() if method == "pwil" else len(buffer)) == transitions
 
 
 def test_comparison_grid_runs_every_method_of_the_interface_and_bc_once():

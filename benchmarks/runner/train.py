@@ -174,7 +174,9 @@ def train_learner_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) 
             if latest is None:
                 return make_learner(cell.method, cell.task, n_demonstrations=cell.n_demonstrations, seed=seed,
                                     **common, **cell.kwargs)
-            return load_learner(cell.method, latest / "model.zip", seed=seed, **common)
+            learner = load_learner(cell.method, latest / "model.zip", seed=seed, **common)
+            restore_replay_buffer(learner, latest)  # GPRIL's own buffer, as SAC's below
+            return learner
         venv = make_env(cell.task, n_envs, normalize, seed)
         if latest is None:
             model = make_learner(cell.method, venv, n_demonstrations=cell.n_demonstrations, seed=seed, **common,
@@ -183,8 +185,8 @@ def train_learner_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) 
             if normalize is not None:
                 restore_vecnormalize(latest / "vecnormalize.npz", venv)
             model = load_learner(cell.method, latest / "model.zip", env=venv, **common)
-            # every chunk reopens its learner: an off-policy one (PWIL's SAC) goes on with the transitions of
-            # all chunks before, as one unbroken run would
+            # every chunk reopens its learner: one with a replay buffer (PWIL's SAC, GPRIL) goes on with the
+            # transitions of the chunks before, as one unbroken run would
             restore_replay_buffer(model, latest)
         _reseed(model, seed)
         return model

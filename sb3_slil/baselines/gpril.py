@@ -56,7 +56,8 @@ gradient assumes); ``beta_pi=1``, ``beta_d=1`` (the two terms weighted alike); `
 baseline); a policy step whose loss is not finite is skipped and counted (``gpril/skipped_policy_steps``).
 
 Saving: ``save`` writes SB3's zip format (policy, state flow, action model and both Adam optimizers as state
-dicts; settings and ``num_timesteps`` in ``data``).  The replay buffer is *not* saved: after ``load`` the next
+dicts; settings and ``num_timesteps`` in ``data``).  The replay buffer is not in it: as with SB3's off-policy
+algorithms, ``save_replay_buffer`` / ``load_replay_buffer`` keep it (plain arrays).  After ``load`` alone the next
 ``learn`` starts from fresh episodes and an empty buffer, the weights and the step count carry on.
 """
 
@@ -138,6 +139,27 @@ class PredecessorReplay:
             next_end = np.minimum.accumulate(at[::-1], axis=0)[::-1]  # first end at or after each row
             self._index = (order, next_end - np.arange(n)[:, None])
         return self._index
+
+    _ARRAYS = ("obs", "next_obs", "actions", "dones")
+
+    def save(self, path: Union[str, Path]) -> None:
+        """The buffer as plain arrays (``np.savez``, loaded without pickle), written to exactly ``path``."""
+        with open(path, "wb") as f:
+            np.savez(f, pos=self.pos, full=self.full, **{k: getattr(self, k) for k in self._ARRAYS})
+
+    def load(self, path: Union[str, Path]) -> None:
+        """Restore what :meth:`save` wrote into a buffer of the same shape.  The latest transition is marked as
+        its episode's end: the env is reset before the next one, so no tuple may reach across."""
+        with np.load(path, allow_pickle=False) as saved:
+            for key in self._ARRAYS:
+                if saved[key].shape != getattr(self, key).shape:
+                    raise SLILInputError(f"replay buffer {path}: {key} has shape {saved[key].shape}, this "
+                                         f"learner's buffer {getattr(self, key).shape}")
+                getattr(self, key)[...] = saved[key]
+            self.pos, self.full = int(saved["pos"]), bool(saved["full"])
+        if len(self):
+            self.dones[(self.pos - 1) % self.rows] = True
+        self._index = None
 
     def sample(self, n: int, gamma: float, rng: np.random.Generator):
         """n tuples (s_t, a_t, s_{t+j}), (t, env) uniform over the buffer, j ~ Geometric(1 − γ) on {1, 2, ...}
@@ -515,9 +537,21 @@ class GPRIL:
                  "policy_steps", "batch_size", "learning_rate", "beta_pi", "beta_d", "max_grad_norm",
                  "policy_kwargs", "allow_other_env")
 
+    #: the file name a checkpoint keeps :meth:`save_replay_buffer`'s arrays under
+    REPLAY_BUFFER_FILE = "replay_buffer.npz"
+
+    def save_replay_buffer(self, path: Union[str, Path]) -> None:
+        """The replay buffer to ``path`` (plain arrays), as SB3's off-policy algorithms offer theirs."""
+        self.replay.save(path)
+
+    def load_replay_buffer(self, path: Union[str, Path]) -> None:
+        """The replay buffer from :meth:`save_replay_buffer`'s file; the next ``learn`` goes on from it."""
+        self.replay.load(path)
+
     def save(self, path: Union[str, Path]) -> None:
         """SB3's zip format (atomically): settings, ``num_timesteps`` and the round count in ``data``; the policy,
-        the state flow, the action model and both optimizers as state dicts.  The replay buffer is not saved."""
+        the state flow, the action model and both optimizers as state dicts.  The replay buffer is not in it
+        (:meth:`save_replay_buffer`)."""
         data = {"method": self.method, "env_id": self.env_id, **{k: getattr(self, k) for k in self._SETTINGS},
                 "num_timesteps": self.num_timesteps, "n_rounds": self.n_rounds,
                 "skipped_policy_steps": self.skipped_policy_steps,

@@ -122,23 +122,33 @@ def _save_with_replay_buffer(model, path: Path) -> None:
     save_replay_buffer(model, path.parent)
 
 
-def save_replay_buffer(model, checkpoint: Path) -> None:
-    """Write an off-policy model's replay buffer into its checkpoint folder (nothing for an on-policy one)."""
+def _replay_buffer_file(model) -> Optional[str]:
+    """Where a checkpoint keeps ``model``'s replay buffer: SB3's off-policy algorithms (SB3's pickle) and any
+    learner offering ``save_replay_buffer``/``load_replay_buffer`` under its ``REPLAY_BUFFER_FILE`` (GPRIL's
+    arrays); None for a learner without one."""
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     if isinstance(model, OffPolicyAlgorithm):
-        model.save_replay_buffer(Path(checkpoint) / REPLAY_BUFFER)
+        return REPLAY_BUFFER
+    if hasattr(model, "save_replay_buffer") and hasattr(model, "load_replay_buffer"):
+        return getattr(model, "REPLAY_BUFFER_FILE", REPLAY_BUFFER)
+    return None
+
+
+def save_replay_buffer(model, checkpoint: Path) -> None:
+    """Write a model's replay buffer into its checkpoint folder (nothing for a learner without one)."""
+    name = _replay_buffer_file(model)
+    if name is not None:
+        model.save_replay_buffer(Path(checkpoint) / name)
 
 
 def restore_replay_buffer(model, checkpoint: Path) -> bool:
-    """Load an off-policy model's replay buffer from its checkpoint folder; whether there was one.  Without it a
-    resumed SAC would go on learning from a handful of fresh transitions."""
-    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-
-    buffer = Path(checkpoint) / REPLAY_BUFFER
-    if not (isinstance(model, OffPolicyAlgorithm) and buffer.is_file()):
+    """Load a model's replay buffer from its checkpoint folder; whether there was one.  Without it a resumed SAC
+    would go on learning from a handful of fresh transitions."""
+    name = _replay_buffer_file(model)
+    if name is None or not (Path(checkpoint) / name).is_file():
         return False
-    model.load_replay_buffer(buffer)
+    model.load_replay_buffer(Path(checkpoint) / name)
     return True
 
 
