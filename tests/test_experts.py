@@ -234,3 +234,31 @@ def test_evaluate_learner_seeds_episodes_and_reports_reacher_distances():
     assert first == again and first["seeds"] == (1_000_000, 1_000_001) and first["mean_length"] == 50
     assert len(first["mode_frequencies"]) == 2 and 0 <= first["near_target"] <= 1
     assert first["final_distance"] < 0.05 and first["scaled_return"] > 0.8  # the expert reaches its targets
+
+
+def test_stats_measures_a_training_run_from_its_latest_checkpoint(tmp_path, capsys):
+    """`stats --checkpoint RUN` plays the run's latest checkpoint (its VecNormalize applied), as the expert it
+    would become: a run's progress, measured by a command, while it trains."""
+    from sb3_contrib import TRPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_slil.experts.__main__ import main
+    from sb3_slil.experts.evaluation import play
+    from sb3_slil.experts.storage import load_normalizer
+    from sb3_slil.experts.training import checkpoint_expert
+
+    venv = VecNormalize(make_vec_env("CartPole-v1", n_envs=1, seed=0))
+    model = TRPO("MlpPolicy", venv, n_steps=64, batch_size=64, seed=0, policy_kwargs={"net_arch": [8]}).learn(128)
+    run = ModeRun(tmp_path / "mode0")
+    run.save_checkpoint(model)
+    assert main(["stats", "--env", "CartPole-v1", "--n-episodes", "3", "--seed", "7", "--checkpoint",
+                 str(run.directory)]) == 0
+    measured = json.loads(capsys.readouterr().out)["expert"]
+    own = Expert([ExpertComponent(model, load_normalizer(run.latest / "vecnormalize.npz"))], [1.0])
+    assert measured == play(own, "CartPole-v1", 3, 7, deterministic=True)
+    assert checkpoint_expert("CartPole-v1", run.latest).components[0].normalizer is not None
+    assert main(["stats", "--env", "CartPole-v1", "--checkpoint", str(tmp_path / "nowhere")]) == 2
+    assert "nowhere: neither a checkpoint (model.zip) nor a run folder" in capsys.readouterr().err
+    assert main(["stats", "--env", "CartPole-v1", "--save", "--checkpoint", str(run.directory)]) == 2
+    assert "--save writes the bundled expert's measurement" in capsys.readouterr().err

@@ -41,6 +41,11 @@ def _parser() -> ArgumentParser:
     stats.add_argument("--n-episodes", type=positive_int, default=50)
     stats.add_argument("--seed", type=non_negative_int, default=1000)
     stats.add_argument("--save", action="store_true", help="write it as the bundled measurement")
+    source = stats.add_mutually_exclusive_group()
+    source.add_argument("--expert", type=Path, default=None, help="expert folder (default: bundled)")
+    source.add_argument("--checkpoint", type=Path, default=None,
+                        help="a training run's mode folder (its latest checkpoint) or one ckpt-* folder: measure "
+                             "a run while it trains")
     return parser
 
 
@@ -72,9 +77,22 @@ def _run(args) -> None:
     else:
         import json
 
+        from sb3_slil.common.errors import SLILInputError
         from sb3_slil.experts.evaluation import measure_stats, save_stats
 
-        result = measure_stats(args.env, args.n_episodes, args.seed)
+        if args.save and (args.expert or args.checkpoint):
+            raise SLILInputError("--save writes the bundled expert's measurement, not with --expert or "
+                                 "--checkpoint")
+        expert = None
+        if args.expert is not None:
+            from sb3_slil.experts.storage import load_expert
+
+            expert = load_expert(args.expert, seed=args.seed)
+        elif args.checkpoint is not None:
+            from sb3_slil.experts.training import checkpoint_expert
+
+            expert = checkpoint_expert(args.env, args.checkpoint, seed=args.seed)
+        result = measure_stats(args.env, args.n_episodes, args.seed, expert=expert)
         if args.save:
             save_stats(result)
         print(json.dumps(result, indent=2))

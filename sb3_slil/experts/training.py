@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from sb3_slil.common.atomic import copy_atomic, write_text_atomic
 from sb3_slil.common.paths import cache_dir, slug
-from sb3_slil.common.safe_zip import save_model
+from sb3_slil.common.safe_zip import load_model, save_model
 from sb3_slil.common.zoo_config import zoo_config, zoo_hyperparams_file
 from sb3_slil.experts.storage import (
     MANIFEST,
@@ -120,6 +120,29 @@ class ModeRun:
 def _save_with_replay_buffer(model, path: Path) -> None:
     save_model(model, path)
     save_replay_buffer(model, path.parent)
+
+
+def checkpoint_expert(env_id: str, path: Path, seed: int = 0, device: str = "cpu"):
+    """The policy of one checkpoint of a training run as a one-mode :class:`~sb3_slil.experts.policy.Expert`: to
+    measure a run while it trains (``python -m sb3_slil.experts stats --checkpoint DIR``).
+
+    :param env_id: the task (its ``expert_algo`` says which algorithm to load with).
+    :param path: a mode's run folder (its latest checkpoint is taken) or one ``ckpt-*`` folder.
+    :param seed: the Expert's seed.
+    :param device: where the model runs.
+    """
+    from sb3_slil.common.errors import SLILInputError
+    from sb3_slil.experts.policy import Expert, ExpertComponent
+    from sb3_slil.experts.storage import load_normalizer
+
+    path = Path(path)
+    checkpoint = path if (path / "model.zip").is_file() else ModeRun(path).latest
+    if checkpoint is None:
+        raise SLILInputError(f"{path}: neither a checkpoint (model.zip) nor a run folder with a latest checkpoint")
+    model = load_model(expert_algorithms()[get_task(env_id).expert_algo], checkpoint / "model.zip", device=device)
+    normalization = checkpoint / "vecnormalize.npz"
+    normalizer = load_normalizer(normalization) if normalization.is_file() else None
+    return Expert([ExpertComponent(model, normalizer)], [1.0], seed=seed)
 
 
 def _replay_buffer_file(model) -> Optional[str]:
