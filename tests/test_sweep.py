@@ -615,8 +615,8 @@ def test_pwil_check_scores_an_episode_as_the_reward_wrapper_paid_it_and_the_repo
                      overrides='{"expert_transitions": 0}'))
     pwil_check.report(rows, tmp_path)
     text = (tmp_path / "RESULTS.md").read_text()
-    assert "| ppo | `p` | 200,192 | 0.20 | 300 | 2.40 | 2.00 | 0.10 |" in text
-    assert "| sac_no_prefill | `p` | 1 | 0.50 | 300 | — | — | — |" in text
+    assert "| ppo | `p` | 200,192 | 0.20 | 0.10 0.20 0.30 | 300 | 2.40 | 2.00 | 0.10 |" in text
+    assert "| sac_no_prefill | `p` | 1 | 0.50 | 0.50 | 300 | — | — | — |" in text
 
 
 def test_tail_means_leave_out_a_near_duplicate_last_evaluation():

@@ -97,12 +97,13 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     from runner.experiments.ablation import last_evaluations
 
     lines = [f"{TASK}, seed {SEED}, {N_DEMONSTRATIONS} demonstrations. Scaled return: mean of the last {TAIL} "
-             f"evaluations ({N_EVAL} unseen-seed episodes each). Reward columns: the cell's own PWIL reward per "
+             f"evaluations (fewer where the run has fewer; {N_EVAL} unseen-seed episodes each), and each "
+             f"evaluation's, every {EVAL_EVERY:,} env steps. Reward columns: the cell's own PWIL reward per "
              "step (each episode coupled afresh; maximum α = 5) on its training demonstrations, 25 held-out "
              f"expert episodes and {N_POLICY_EPISODES} episodes of its final policy.", "",
-             "| variant | package | env steps | scaled return | episode length | reward: training demonstrations "
-             "| reward: held-out expert | reward: own policy |",
-             "|---|---|---:|---:|---:|---:|---:|---:|"]
+             "| variant | package | env steps | scaled return | each evaluation | episode length | "
+             "reward: training demonstrations | reward: held-out expert | reward: own policy |",
+             "|---|---|---:|---:|---|---:|---:|---:|---:|"]
     cells: Dict[Any, List[Dict[str, str]]] = {}
     for r in rows:
         cells.setdefault((r["cell_id"], r["package"]), []).append(r)
@@ -116,8 +117,10 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
         tail = last_evaluations(group, TAIL, min_gap=EVAL_EVERY // 2)
         final = tail[-1]
         rewards = " | ".join(f"{float(final[c]):.2f}" if final.get(c) else "—" for c in REWARD_COLUMNS)
+        each = " ".join(f"{float(r['scaled_return']):.2f}"
+                        for r in sorted(group, key=lambda r: int(r["env_steps"])))
         lines.append(f"| {name_of(final)} | `{package}` | {int(final['env_steps']):,} | "
-                     f"{np.mean([float(r['scaled_return']) for r in tail]):.2f} | "
+                     f"{np.mean([float(r['scaled_return']) for r in tail]):.2f} | {each} | "
                      f"{np.mean([float(r['mean_length']) for r in tail]):.0f} | {rewards} |")
     lines += ["", "Raw rows: `benchmarks/results/pwil_check.csv`."]
     write_section("pwil_check", "PWIL below its paper: does the learner find what the reward points at? "
