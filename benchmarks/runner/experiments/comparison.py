@@ -28,8 +28,9 @@ N_DEMONSTRATIONS, SEEDS, TIMESTEPS = 4, (0, 1, 2), 500_000
 EVAL_EVERY, N_EVAL, TAIL, BC_EPOCHS = 50_000, 20, 3, 50
 
 
-#: SAC's PWIL takes a gradient step per env step: about 2.6 CPU-hours a cell on 2 cores (bench_speed: 0.06 of
-#: PPO's rate), more than all other methods of a seed together, so its cells come after every other cell
+#: SAC's PWIL takes a gradient step per env step: about 2.3 CPU-hours a 500k cell on one core (pwil_check's
+#: SAC cells: 100k env steps in about 27 minutes, evaluations included), more than all other methods of a seed
+#: together, so its cells come after every other cell
 SLOW = ("pwil",)
 
 
@@ -42,8 +43,9 @@ def grid() -> List[Cell]:
     return cells([m for m in METHODS if m not in SLOW]) + cells(SLOW)
 
 
-#: CPU time of an env step relative to PPO's (1 / the rates of bench_speed.py, Walker2d-v4), for --dry-run
-COST = {"slil": 1.1, "bc": 0.0, "gail": 1.7, "dril": 2.0, "kde": 2.1, "pwil_ppo": 2.0, "gpril": 3.0, "pwil": 18.0}
+#: CPU time of an env step relative to PPO's (1 / the rates of bench_speed.py, Walker2d-v4; SAC's PWIL from its
+#: pwil_check cells, bench_speed's 0.06 of PPO's rate having been timed with two cores shared), for --dry-run
+COST = {"slil": 1.1, "bc": 0.0, "gail": 1.7, "dril": 2.0, "kde": 2.1, "pwil_ppo": 2.0, "gpril": 3.0, "pwil": 8.0}
 
 
 def budget(cell: Cell) -> float:
