@@ -43,8 +43,9 @@ def grid() -> List[Cell]:
     return cells([m for m in METHODS if m not in SLOW]) + cells(SLOW)
 
 
-#: CPU time of an env step relative to PPO's (1 / the rates of bench_speed.py, Walker2d-v4; SAC's PWIL from its
-#: pwil_check cells, bench_speed's 0.06 of PPO's rate having been timed with two cores shared), for --dry-run
+#: CPU time of an env step relative to PPO's in a cell (2 ms, evaluations included), for --dry-run: 1 / the rates
+#: of bench_speed.py (Walker2d-v4), but SAC's PWIL's from its pwil_check cells (a cell's evaluation and
+#: checkpoint overheads, large beside PPO's fast steps, are small beside SAC's)
 COST = {"slil": 1.1, "bc": 0.0, "gail": 1.7, "dril": 2.0, "kde": 2.1, "pwil_ppo": 2.0, "gpril": 3.0, "pwil": 8.0}
 
 
