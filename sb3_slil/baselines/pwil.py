@@ -153,7 +153,6 @@ class VecPWILReward(StateActionRewardVecWrapper):
             self.rewarders[i].reset()  # the next episode couples to the full expert distribution again
         return scored
 
-
     def episode_rewards(self, trajectory) -> np.ndarray:
         """The reward each step of one whole episode (a ``Trajectory``: states, actions) gets from a fresh
         coupling, as an agent's episode would in training: for judging what the reward says of any behaviour."""
@@ -290,7 +289,7 @@ class PWILSAC(_PWILSetup, SAC):
         order = np.resize(np.arange(sum(len(a) for a in acts)), self.expert_transitions)  # cycles, in order
         obs, next_obs = np.concatenate(obs)[order], np.concatenate(next_obs)[order]
         acts, dones = self.policy.scale_action(np.concatenate(acts)[order]), np.concatenate(dones)[order]
-        n = self.n_envs  # SB3's buffer takes one row per env at a time
+        n = self.n_envs  # SB3's buffer takes one row per env at a time (a remainder below n_envs is left out)
         for start in range(0, len(order) - n + 1, n):
             rows = slice(start, start + n)
             self.replay_buffer.add(obs[rows], next_obs[rows], acts[rows], np.full(n, self.alpha, np.float32),
