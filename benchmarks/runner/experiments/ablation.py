@@ -74,6 +74,23 @@ def last_evaluations(curve: List[Dict[str, str]], tail: int, min_gap: int = 0) -
             if after is None or int(after["env_steps"]) - int(r["env_steps"]) >= min_gap][-tail:]
 
 
+def variant_groups(rows: List[Dict[str, str]], name_of, variants, tail: int, min_gap: int = 0):
+    """The rows of an experiment whose cells are named variants (gail_check, pwil_check), one entry per cell
+    and package, in the order of ``variants`` (unknown names last): (variant name, package, the cell's rows by
+    env steps, its last ``tail`` evaluations as :func:`last_evaluations` picks them).
+
+    :param name_of: ``name_of(row) -> str``, the variant a row's cell is.
+    """
+    cells: Dict[tuple, List[Dict[str, str]]] = {}
+    for row in rows:
+        cells.setdefault((row["cell_id"], row["package"]), []).append(row)
+    order = {name: i for i, name in enumerate(variants)}
+    named = sorted(((order.get(name_of(group[0]), len(order)), cell_id, name_of(group[0]), package, group)
+                    for (cell_id, package), group in cells.items()), key=lambda entry: entry[:2])
+    return [(name, package, sorted(group, key=lambda r: int(r["env_steps"])),
+             last_evaluations(group, tail, min_gap)) for _, _, name, package, group in named]
+
+
 def tail_means(rows: List[Dict[str, str]], tail: int = TAIL, min_gap: int = 0):
     """Per (task, demos, method, package): one entry per seed, each the mean over its last ``tail``
     evaluations (a cell's curve is compared over its end, not its single last point).

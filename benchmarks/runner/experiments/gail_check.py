@@ -137,7 +137,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
     from common import write_section
 
-    from runner.experiments.ablation import last_evaluations
+    from runner.experiments.ablation import variant_groups
 
     lines = [f"{TASK}, seed {SEED}, GAIL as in the comparison unless the variant says. "
              f"Scaled return: mean of the last {TAIL} evaluations ({N_EVAL} unseen-seed episodes each). "
@@ -145,24 +145,13 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
              "| variant | package | env steps | scaled return | episode length | training demonstrations "
              "accepted | held-out expert accepted | own policy accepted |",
              "|---|---|---:|---:|---:|---:|---:|---:|"]
-    cells: Dict[Any, List[Dict[str, str]]] = {}
-    for r in rows:
-        cells.setdefault((r["cell_id"], r["package"]), []).append(r)
-    order = {name: i for i, name in enumerate(VARIANTS)}
+    def name_of(r) -> str:
+        return variant_of(int(r["n_demonstrations"]), json.loads(r["overrides"] or "{}"), int(r["timesteps"]))
 
-    def position(group):
-        r = group[0]
-        name = variant_of(int(r["n_demonstrations"]), json.loads(r["overrides"] or "{}"), int(r["timesteps"]))
-        return order.get(name, len(order)), r["cell_id"]
-
-    for (_, package), group in sorted(cells.items(), key=lambda kv: position(kv[1])):
-        tail = last_evaluations(group, TAIL, min_gap=EVAL_EVERY // 2)
+    for name, package, _, tail in variant_groups(rows, name_of, VARIANTS, TAIL, min_gap=EVAL_EVERY // 2):
         final = tail[-1]
-        overrides = json.loads(final["overrides"] or "{}")
         shares = " | ".join(f"{float(final[c]):.2f}" if final.get(c) else "—" for c in DISC_COLUMNS)
-        variant = variant_of(int(final["n_demonstrations"]), overrides, int(final["timesteps"]))
-        lines.append(f"| {variant} | `{package}` | "
-                     f"{int(final['env_steps']):,} | "
+        lines.append(f"| {name} | `{package}` | {int(final['env_steps']):,} | "
                      f"{np.mean([float(r['scaled_return']) for r in tail]):.2f} | "
                      f"{np.mean([float(r['mean_length']) for r in tail]):.0f} | {shares} |")
     lines += ["", "Raw rows: `benchmarks/results/gail_check.csv`."]

@@ -94,7 +94,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
     from common import write_section
 
-    from runner.experiments.ablation import last_evaluations
+    from runner.experiments.ablation import variant_groups
 
     lines = [f"{TASK}, seed {SEED}, {N_DEMONSTRATIONS} demonstrations. Scaled return: mean of the last {TAIL} "
              f"evaluations (fewer where the run has fewer; {N_EVAL} unseen-seed episodes each), and each "
@@ -104,22 +104,14 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
              "| variant | package | env steps | scaled return | each evaluation | episode length | "
              "reward: training demonstrations | reward: held-out expert | reward: own policy |",
              "|---|---|---:|---:|---|---:|---:|---:|---:|"]
-    cells: Dict[Any, List[Dict[str, str]]] = {}
-    for r in rows:
-        cells.setdefault((r["cell_id"], r["package"]), []).append(r)
-    order = {name: i for i, name in enumerate(VARIANTS)}
-
     def name_of(r) -> str:
         return variant_of(r["method"], json.loads(r["overrides"] or "{}"), int(r["timesteps"]))
 
-    for (_, package), group in sorted(cells.items(), key=lambda kv: (order.get(name_of(kv[1][0]), len(order)),
-                                                                        kv[0])):
-        tail = last_evaluations(group, TAIL, min_gap=EVAL_EVERY // 2)
+    for name, package, curve, tail in variant_groups(rows, name_of, VARIANTS, TAIL, min_gap=EVAL_EVERY // 2):
         final = tail[-1]
         rewards = " | ".join(f"{float(final[c]):.2f}" if final.get(c) else "—" for c in REWARD_COLUMNS)
-        each = " ".join(f"{float(r['scaled_return']):.2f}"
-                        for r in sorted(group, key=lambda r: int(r["env_steps"])))
-        lines.append(f"| {name_of(final)} | `{package}` | {int(final['env_steps']):,} | "
+        each = " ".join(f"{float(r['scaled_return']):.2f}" for r in curve)
+        lines.append(f"| {name} | `{package}` | {int(final['env_steps']):,} | "
                      f"{np.mean([float(r['scaled_return']) for r in tail]):.2f} | {each} | "
                      f"{np.mean([float(r['mean_length']) for r in tail]):.0f} | {rewards} |")
     lines += ["", "Raw rows: `benchmarks/results/pwil_check.csv`."]
