@@ -33,6 +33,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
 
 from sb3_slil import SLIL
+from sb3_slil.slil.slil import ABLATIONS
 
 CSV = RESULTS_DIR / "bench_speed.csv"
 HYPERPARAMS = dict(n_steps=512, batch_size=64, n_epochs=10, verbose=0, device="cpu")
@@ -128,6 +129,8 @@ class _TimedWall:
 #: PPO-based ones get the same PPO settings, SAC's PWIL and GPRIL their own
 BASELINES = ("gail", "dril", "kde", "pwil_ppo", "pwil", "gpril")
 PPO_BASED = ("gail", "dril", "kde", "pwil_ppo")
+#: the name of SLIL without its BC term in the rows
+NO_BC = "SLIL_no_bc"
 
 
 def run_models(env_id: str, iterations: int, chunk: int, seed: int, methods=BASELINES) -> list:
@@ -136,8 +139,11 @@ def run_models(env_id: str, iterations: int, chunk: int, seed: int, methods=BASE
     def venv():
         return VecNormalize(make_vec_env(env_id, n_envs=1, seed=seed), norm_reward=False)
 
+    # SLIL without its BC term (the density_only ablation) splits SLIL's overhead into its two terms' costs
     timed = {"PPO": _Timed(PPO("MlpPolicy", venv(), seed=seed, **HYPERPARAMS)),
-             "SLIL": _Timed(SLIL("MlpPolicy", venv(), seed=seed, lambda_gate=2, **HYPERPARAMS))}
+             "SLIL": _Timed(SLIL("MlpPolicy", venv(), seed=seed, lambda_gate=2, **HYPERPARAMS)),
+             NO_BC: _Timed(SLIL("MlpPolicy", venv(), seed=seed, lambda_gate=2, **ABLATIONS["density_only"],
+                                **HYPERPARAMS))}
     ppo_settings = {k: v for k, v in HYPERPARAMS.items() if k != "verbose"}
     for method in methods:
         if method not in METHODS:
@@ -217,6 +223,8 @@ def report(results: list, args, n_sets: int) -> None:
              f"{ratio_cells(slil_rows, lambda r: r['env_steps'] / r['all_wall_s'])} |",
              f"| SLIL, had its env steps cost the simulator what PPO's did | "
              f"{ratio_cells(slil_rows, lambda r: equal_sim[id(r)])} |"]
+    if NO_BC in by_algo:
+        table.append(f"| SLIL without its BC term (λ = 2, `bc_coef=0`) | {ratio_cells(by_algo[NO_BC])} |")
     table += [f"| {LABELS[m]} | {ratio_cells(by_algo[m])} |" for m in BASELINES if m in by_algo]
     phased = [m for m in ("dril", "kde", "pwil_ppo") if m in by_algo]
     title = "Training speed: SLIL and the baselines against PPO (SLIL and baselines issues)"
@@ -231,13 +239,33 @@ def report(results: list, args, n_sets: int) -> None:
         "| | simulator (MuJoCo + Monitor) | policy, wrappers, buffer | imitation reward | update (PPO epochs; "
         "SLIL: with the BC term) | total |", "|---|---:|---:|---:|---:|---:|",
         breakdown("PPO", ppo_rows), breakdown("SLIL", slil_rows),
+        *([breakdown("SLIL without its BC term", by_algo[NO_BC])] if NO_BC in by_algo else []),
         *[breakdown(LABELS[m], by_algo[m]) for m in phased], "",
+        *overhead_split(ppo_rows, slil_rows, by_algo.get(NO_BC), ms_per_iteration),
         f"Share of SLIL's env-stepping time spent scoring states with the flow: "
         f"{100 * np.mean([r['scoring_share'] for r in slil_rows]):.1f}% (one batched solve per rollout). The "
         f"BC-only iterations in between took {np.mean([r['bc_only_wall_s'] for r in slil_rows]):.1f} s per model "
         "in all and spend no env steps. SLIL's BC term rides in PPO's minibatches (one forward and backward pass "
         "for both terms; the critic skips the expert rows). Raw rows: `benchmarks/results/bench_speed.csv`.",
     ])
+
+
+def overhead_split(ppo_rows, slil_rows, no_bc_rows, ms_per_iteration) -> list:
+    """One paragraph: SLIL's time over PPO's per env-stepping iteration, split into the flow's scoring, the BC
+    term (SLIL's update less the update of SLIL without it) and the rest."""
+    if not no_bc_rows:
+        return []
+
+    def total(rows):
+        return ms_per_iteration(rows, "collect_s") + ms_per_iteration(rows, "update_s")
+    extra = total(slil_rows) - total(ppo_rows)
+    scoring = ms_per_iteration(slil_rows, "scoring_s")
+    bc_term = ms_per_iteration(slil_rows, "update_s") - ms_per_iteration(no_bc_rows, "update_s")
+    ppo_total = total(ppo_rows)
+    return [f"SLIL's env-stepping iteration takes {extra:.0f} ms more than PPO's ({100 * extra / ppo_total:.1f}% "
+            f"of PPO's {ppo_total:.0f} ms): scoring the rollout with the flow {scoring:.0f} ms, the BC term's "
+            f"expert rows in the minibatches {bc_term:.0f} ms (SLIL's update less that of SLIL without the term), "
+            f"the rest (simulator, wrapper, noise) {extra - scoring - bc_term:.0f} ms.", ""]
 
 
 if __name__ == "__main__":
