@@ -6,9 +6,13 @@ and reports env-steps/s.  The baselines of ``sb3_slil.baselines`` (all but BC, w
 the KDE-density SLIL, PWIL with PPO) with the same PPO settings, SAC's PWIL and GPRIL with their own.
 The models are built side by side and take turns, ``--chunk`` env-stepping iterations each, so that the
 machine's speed drifting (this is a shared VM: PPO alone varies by ±15% from one minute to the next) hits all
-alike.  SLIL's rate counts only the iterations that step the env (λ = 2: every
-second iteration; the BC-only ones in between spend no env steps and are timed separately), and the share of
-that time spent scoring states with the flow.
+alike; and by default every timer reads the process's CPU time, not the wall clock (``--clock``), which the VM's
+steal time and other jobs on the machine do not advance: a phase's share then measures the algorithm, not the
+neighbours (with one torch thread, CPU time is the time spent computing).  SLIL's rate counts only the
+iterations that step the env (λ = 2: every second iteration; the BC-only ones in between spend no env steps and
+are timed separately), and the share of that time spent scoring states with the flow.  SLIL without its BC term
+(``bc_coef=0``) runs beside them, so that SLIL's extra time splits into the flow's scoring, the BC term and the
+rest.
 
 MuJoCo's step time depends on what the policy does (a walker on its feet has ground contacts to solve; a random
 one falling over has few), and SLIL's policy imitates the expert from the first iterations on.  So the time
@@ -17,6 +21,7 @@ also gives SLIL's rate had its env steps cost what PPO's did: the algorithm's ow
 simulator's.
 
     python benchmarks/bench_speed.py [--env Walker2d-v4] [--iterations 20] [--chunk 2] [--repeats 2]
+                                     [--clock process|wall]
 """
 
 from __future__ import annotations
@@ -31,11 +36,15 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
+from threadpoolctl import threadpool_limits
 
 from sb3_slil import SLIL
 from sb3_slil.slil.slil import ABLATIONS
 
 CSV = RESULTS_DIR / "bench_speed.csv"
+#: what a timer reads: ``process`` (this process's CPU time) or ``wall``; see ``--clock``
+CLOCKS = {"process": time.process_time, "wall": time.perf_counter}
+_clock = CLOCKS["process"]
 HYPERPARAMS = dict(n_steps=512, batch_size=64, n_epochs=10, verbose=0, device="cpu")
 
 
@@ -48,11 +57,11 @@ class _Timer:
         setattr(owner, name, self)
 
     def __call__(self, *args, **kwargs):
-        started = time.perf_counter()
+        started = _clock()
         try:
             return self.original(*args, **kwargs)
         finally:
-            self.calls.append(time.perf_counter() - started)
+            self.calls.append(_clock() - started)
 
 
 class _Timed:
@@ -110,12 +119,12 @@ class _TimedWall:
         self.simulator = _Timer(inner, "step_wait") if inner is not None else None
 
     def learn(self, env_steps: int) -> None:
-        started = time.perf_counter()
+        started = _clock()
         if isinstance(self.learner, BaseAlgorithm):  # count on from num_timesteps
             self.learner.learn(env_steps, reset_num_timesteps=False)
         else:
             self.learner.learn(env_steps)
-        self.wall += time.perf_counter() - started
+        self.wall += _clock() - started
 
     def result(self, algo: str) -> dict:
         steps = self.learner.num_timesteps
@@ -168,6 +177,10 @@ LABELS = {"gail": "GAIL (`imitation`, PPO generator)", "dril": "DRIL (PPO)", "kd
           "gpril": "GPRIL (its own settings)"}
 
 
+CLOCK_WORDS = {"process": "the process's CPU time (so the shared VM's steal time and other jobs on the machine do "
+                           "not count)", "wall": "wall-clock time"}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="Walker2d-v4")
@@ -177,13 +190,23 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--methods", nargs="*", default=list(BASELINES), choices=BASELINES,
                         help="baselines timed beside PPO and SLIL")
+    parser.add_argument("--clock", choices=tuple(CLOCKS), default="process",
+                        help="process: this process's CPU time (one torch thread: the VM's steal time and other "
+                             "jobs do not count); wall: elapsed time")
     args = parser.parse_args()
+    if args.clock == "process" and args.threads != 1:
+        parser.error("--clock process sums the CPU time of all threads; use --clock wall with --threads > 1")
+    global _clock
+    _clock = CLOCKS[args.clock]
     torch.set_num_threads(args.threads)
+    # numpy's BLAS and OpenMP pools too (PWIL's coupling, the KDE): idle pool threads spin, and their spinning
+    # would count in the process's CPU time and take the other core from the wall clock
+    threadpool_limits(limits=args.threads)
     results = []
     for repeat in range(args.repeats):
         for result in run_models(args.env, args.iterations, args.chunk, seed=repeat, methods=args.methods):
             result.update(env_id=args.env, repeat=repeat, threads=args.threads, chunk=args.chunk,
-                          command=command_line())
+                          clock=args.clock, command=command_line())
             append_row(CSV, {k: (round(v, 4) if isinstance(v, float) else v) for k, v in result.items()})
             results.append(result)
             print({k: result[k] for k in ("algo", "repeat", "steps_per_s", "simulator_s", "update_s")})
@@ -232,7 +255,8 @@ def report(results: list, args, n_sets: int) -> None:
         f"{args.env}, n_steps 512, batch 64, 10 epochs, one env, VecNormalize on observations, "
         f"{args.iterations} env-stepping iterations per model ({args.iterations * HYPERPARAMS['n_steps']} env "
         f"steps), the models taking turns every {args.chunk} iterations; {n_sets} model sets (seeds "
-        f"0-{n_sets - 1}); {args.threads} torch thread(s). The PPO-based baselines get the same PPO "
+        f"0-{n_sets - 1}); {args.threads} torch thread(s); times are {CLOCK_WORDS[args.clock]}. "
+        "The PPO-based baselines get the same PPO "
         "settings; SAC's PWIL and GPRIL their own, so their rates say what a run of theirs costs, not an "
         "overhead.", "", *table, "",
         "Where an env-stepping iteration's time goes (ms per iteration of 512 env steps):", "",
