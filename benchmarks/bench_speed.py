@@ -42,7 +42,8 @@ from sb3_slil import SLIL
 from sb3_slil.slil.slil import ABLATIONS
 
 CSV = RESULTS_DIR / "bench_speed.csv"
-#: what a timer reads: ``process`` (this process's CPU time) or ``wall``; see ``--clock``
+#: what a timer reads: ``process`` (this process's CPU time) or ``wall``; see ``--clock``.  The rows' ``*_wall_s``
+#: and ``*_s`` fields hold seconds of the clock their ``clock`` column names (rows without one: the wall clock).
 CLOCKS = {"process": time.process_time, "wall": time.perf_counter}
 _clock = CLOCKS["process"]
 HYPERPARAMS = dict(n_steps=512, batch_size=64, n_epochs=10, verbose=0, device="cpu")
