@@ -81,6 +81,19 @@ def append_row(path: Path, row: Dict[str, object]) -> None:
     write_text_atomic(path, buffer.getvalue())
 
 
+def mean_std(values: Iterable[float], digits: int = 2) -> str:
+    """``values``' mean ± std for a table cell; one value alone is written bare (its std over one seed is not
+    0, it is not measured); none: "—"."""
+    import numpy as np
+
+    values = [float(v) for v in values if not np.isnan(float(v))]
+    if not values:
+        return "—"
+    if len(values) == 1:
+        return f"{values[0]:.{digits}f}"
+    return f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}"
+
+
 def write_section(name: str, title: str, body_lines: Iterable[str], path: Path = RESULTS_MD) -> None:
     """Replace (or add) the section ``name`` of RESULTS.md (or of ``path``), stamped with command, machine and
     date."""

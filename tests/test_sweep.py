@@ -630,3 +630,13 @@ def test_tail_means_leave_out_a_near_duplicate_last_evaluation():
     [[spaced]] = tail_means(rows, 3, min_gap=25_000).values()
     assert plain["scaled_return"] == pytest.approx((2 + 9 + 3) / 3)
     assert spaced["scaled_return"] == pytest.approx((1 + 2 + 3) / 3) and spaced["env_steps"] == 500_224
+
+
+def test_a_single_seed_cell_is_written_without_a_std():
+    """One seed's '0.79 ± 0.00' read as a measured spread of zero; it is written bare, several seeds with ±."""
+    from common import mean_std
+
+    assert mean_std([0.785]) == "0.79"
+    assert mean_std([0.75, 0.85]) == "0.80 ± 0.05"
+    assert mean_std([]) == mean_std([float("nan")]) == "—"
+    assert mean_std([1.23456, 1.23456], digits=3) == "1.235 ± 0.000"

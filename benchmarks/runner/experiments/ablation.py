@@ -183,7 +183,7 @@ def demonstration_modes(task: str, n_demonstrations: int):
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
-    from common import write_section
+    from common import mean_std, write_section
 
     from sb3_slil.experts import expert_stats
 
@@ -208,7 +208,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
         scaled = [g["scaled_return"] for g in group]
         seeds = ", ".join(str(g["seed"]) for g in sorted(group, key=lambda g: g["seed"]))
         cells = [task, n_demos, method, f"`{package}`", seeds, f"{min(g['env_steps'] for g in group):,}",
-                 f"{np.mean(scaled):.2f} ± {np.std(scaled):.2f}",
+                 f"{mean_std(scaled)}",
                  f"{np.mean([g['mean_length'] for g in group]):.0f}"]
         if "final_distance" in group[0]:
             modes = np.mean([g["mode_frequencies"] for g in group if "mode_frequencies" in g], axis=0)

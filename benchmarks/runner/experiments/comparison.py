@@ -71,7 +71,7 @@ def check_override(key, value) -> None:
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
-    from common import write_section
+    from common import mean_std, write_section
 
     from runner.experiments.ablation import plot_curves, tail_means
 
@@ -88,7 +88,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
         scaled = [g["scaled_return"] for g in group]
         seeds = ", ".join(str(g["seed"]) for g in sorted(group, key=lambda g: g["seed"]))
         lines.append(f"| {task} | {method} | `{package}` | {seeds} | {min(g['env_steps'] for g in group):,} | "
-                     f"{np.mean(scaled):.2f} ± {np.std(scaled):.2f} | "
+                     f"{mean_std(scaled)} | "
                      f"{np.mean([g['mean_length'] for g in group]):.0f} |")
     lines += ["", "Methods: `sb3_slil.baselines` (each module's docstring gives its defaults and their sources); "
               "PPO-based ones on `hyperparams/slil.yml`'s PPO settings. Raw rows (learning curves): "

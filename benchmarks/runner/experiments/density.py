@@ -114,31 +114,32 @@ def _normalized(rows: List[Dict[str, str]]) -> List[Dict[str, str]]:
     return out
 
 
+def _values(rows, env_id, variant, key):
+    """Per demonstration count of :data:`TRAJECTORIES`, the list of ``key``'s values over seeds."""
+    return [[float(r[key]) for r in rows if r["env_id"] == env_id and r["variant"] == variant
+             and int(r["n_trajectories"]) == n and r.get(key) not in (None, "")] for n in TRAJECTORIES]
+
+
 def _stats(rows, env_id, variant, key):
     import numpy as np
 
-    means, stds = [], []
-    for n in TRAJECTORIES:
-        values = [float(r[key]) for r in rows if r["env_id"] == env_id and r["variant"] == variant
-                  and int(r["n_trajectories"]) == n and r.get(key) not in (None, "")]
-        means.append(np.mean(values) if values else np.nan)
-        stds.append(np.std(values) if values else np.nan)
-    return np.array(means), np.array(stds)
+    values = _values(rows, env_id, variant, key)
+    return (np.array([np.mean(v) if v else np.nan for v in values]),
+            np.array([np.std(v) if v else np.nan for v in values]))
 
 
 def _table(rows, envs, key: str, digits: int, paper=None) -> List[str]:
     """A markdown table of mean ± std over seeds of ``key``, one row per (task, variant), optionally '/ paper'."""
-    import numpy as np
+    from common import mean_std
 
     lines = ["| task | variant | " + " | ".join(f"{n} traj." for n in TRAJECTORIES) + " |",
              "|---|---|" + "---:|" * len(TRAJECTORIES)]
     for env_id in envs:
         for variant in VARIANTS:
-            mean, std = _stats(rows, env_id, variant, key)
-            if np.isnan(mean).all():
+            values = _values(rows, env_id, variant, key)
+            if not any(values):
                 continue  # a variant this series did not run
-            cells = ["—" if np.isnan(m) else f"{m:.{digits}f} ± {s:.{digits}f}"
-                     for m, s in zip(mean, std, strict=True)]
+            cells = [mean_std(v, digits) for v in values]
             if paper is not None:
                 cells = [f"{c} / {p}" for c, p in zip(cells, paper[(env_id, PAPER_VARIANT.get(variant, variant))],
                                                        strict=True)]

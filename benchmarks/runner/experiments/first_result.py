@@ -56,7 +56,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path, tail_evals: int = 5) -
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from common import code_version, write_section
+    from common import code_version, mean_std, write_section
 
     from sb3_slil.experts import expert_stats
 
@@ -116,7 +116,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path, tail_evals: int = 5) -
             lengths = [np.mean([float(r["mean_length"]) for r in t]) for t in tail]
             reached = ", ".join(f"{int(t[-1]['env_steps']):,}" for t in tail) if algo != "BC" else "–"
             lines.append(f"| {env_id} | {label} | {', '.join(map(str, by_seed))} | {reached} | "
-                         f"{np.mean(scores):.2f} ± {np.std(scores):.2f} | {np.mean(lengths):.0f} | "
+                         f"{mean_std(scores)} | {np.mean(lengths):.0f} | "
                          f"{expert_length:.0f} |")
     fig.tight_layout()
     fig.savefig(Path(results_dir) / "first_result.png", dpi=120)

@@ -114,7 +114,7 @@ def _plot(rows: List[Dict[str, str]], path: Path) -> None:
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
-    from common import write_section
+    from common import mean_std, write_section
 
     rows = _normalized(rows)
     last: Dict[tuple, Dict[str, str]] = {}
@@ -139,7 +139,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
                        f"{np.mean([float(r['near_target']) for r in group]):.2f} / {modes}")
         seeds = ", ".join(sorted(r["seed"] for r in group))
         lines.append(f"| {task} | {name} | `{package}` | {seeds} | {min(int(r['env_steps']) for r in group):,} | "
-                     f"{np.mean(scaled):.2f} ± {np.std(scaled):.2f} | "
+                     f"{mean_std(scaled)} | "
                      f"{np.mean([float(r['mean_length']) for r in group]):.0f} | {reacher} |")
     lines += ["", " ".join([
         "Variants: a learner of `sb3_slil.slil.ABLATIONS` and reward arguments:",
