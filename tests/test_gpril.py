@@ -193,6 +193,67 @@ def test_without_beta_d_a_policy_step_is_a_bc_step(beta_d):
     assert same == (beta_d == 0)
 
 
+def test_far_predecessor_samples_are_clamped_to_the_replay_and_non_finite_ones_left_out(monkeypatch):
+    """On Walker2d a predecessor sample 1e17 standard deviations out gave log π of −1e29 and wrecked the policy;
+    samples are now held to the replay's range and a NaN sample takes no part in the step."""
+    learner = _learner("Hopper-v4")
+    learner.learn(64)
+    obs_low, obs_high, act_low, act_high = learner.replay.bounds()
+    real_sample = learner.predecessor.sample
+
+    def wild_sample(target):
+        obs, acts = real_sample(target)
+        obs[0::4] = 1e20  # far out: clamped
+        acts[1::4] = -1e20
+        obs[2::4, 0] = float("nan")  # not finite: left out
+        return obs, acts
+
+    monkeypatch.setattr(learner.predecessor, "sample", wild_sample)
+    expert_obs, _ = learner.expert_batch(32)
+    obs, acts, valid, clamped = learner.bounded_predecessor_samples(expert_obs)
+    assert valid.tolist() == [i % 4 != 2 for i in range(32)]
+    assert clamped >= 0.5  # rows 0 and 1 of every 4, at least
+    kept_obs, kept_acts = obs[valid].numpy(), acts[valid].numpy()
+    assert (kept_obs >= obs_low - 1e-6).all() and (kept_obs <= obs_high + 1e-6).all()
+    assert (kept_acts >= act_low - 1e-6).all() and (kept_acts <= act_high + 1e-6).all()
+    np.testing.assert_allclose(obs[0].numpy(), obs_high, rtol=1e-6)
+
+    terms = learner.update_policy(3)
+    assert learner.skipped_policy_steps == 0
+    assert all(torch.isfinite(p).all() for p in learner.policy.parameters())
+    assert terms["predecessor_invalid"] == pytest.approx(0.25, abs=0.05)
+    assert np.isfinite(terms["predecessor_logprob"]) and terms["predecessor_logprob"] > -1e3
+
+
+def test_a_non_finite_predecessor_step_is_skipped_and_the_weights_stay_finite(monkeypatch):
+    learner = _learner("Hopper-v4")
+    learner.collect(64)
+    real_tuples, calls = learner.sample_predecessor_tuples, []
+
+    def one_bad_batch(n):
+        obs, acts, target = real_tuples(n)
+        calls.append(n)
+        if len(calls) == 2:
+            obs[0, 0] = float("inf")
+        return obs, acts, target
+
+    monkeypatch.setattr(learner, "sample_predecessor_tuples", one_bad_batch)
+    learner.fit_predecessors(4)
+    assert learner.skipped_predecessor_steps == 1
+    assert all(torch.isfinite(p).all() for p in learner.predecessor.parameters())
+
+
+def test_replay_bounds_ignore_non_finite_values():
+    replay = PredecessorReplay(8, 1, 2, (1,), np.float32)
+    replay.add(np.array([[0.0, 1.0]]), np.array([[0.5]]), np.array([[2.0, float("nan")]]), np.array([False]))
+    replay.add(np.array([[-1.0, 3.0]]), np.array([[float("inf")]]), np.array([[1.0, 0.0]]), np.array([True]))
+    obs_low, obs_high, act_low, act_high = replay.bounds()
+    np.testing.assert_array_equal(obs_low, [-1.0, 0.0])
+    np.testing.assert_array_equal(obs_high, [2.0, 3.0])
+    np.testing.assert_array_equal(act_low, [0.5])
+    np.testing.assert_array_equal(act_high, [0.5])
+
+
 # ------------------------------------------------------------------------------------------------- bad input
 def test_unknown_hyperparameter_is_refused_by_name():
     with pytest.raises(SLILInputError, match="unknown hyperparameter 'n_stepz'") as info:

@@ -43,6 +43,19 @@ Choices of this implementation, and why:
   refused).  Its one Adam optimizer is the policy's own (``learning_rate``).  The predecessor samples of a round
   are drawn in one batch before its policy steps (the models do not change during them, so this is the same
   distribution as drawing per step, and much faster).
+- **Predecessor samples are held to the replay's range** — each coordinate of a sampled state (and, for ``Box``,
+  action) is clamped to the least and greatest value of that coordinate in the replay buffer, and a sample with a
+  non-finite coordinate is left out of the step.  Why: sampling inverts the MAFs, whose affine layers may each
+  stretch by up to 1e3 and whose shifts grow without bound on the out-of-range coordinates fed back
+  autoregressively; on Walker2d (seed 0, 4 demonstrations) a sample 1e17 standard deviations out appeared after
+  ~18k env steps, log π(a | s) on it was −1e29, the policy's BC likelihood fell back to where it started and, a
+  few rounds later, the predecessor models' weights were NaN and every policy step was skipped.  A predecessor
+  of the learner's is a state it has visited, so the buffer's range is where B's support should be anyway.  The
+  share of samples clamped is logged (``gpril/predecessor_clamped``).
+- **Non-finite steps are skipped** — a predecessor or policy step whose loss or gradient norm is not finite is
+  not taken (counted: ``gpril/skipped_predecessor_steps``, ``gpril/skipped_policy_steps``), and the predecessor
+  models' gradients are clipped to norm ``predecessor_max_grad_norm``, so one bad batch cannot make the weights
+  NaN for good.
 
 Defaults.  From the paper (to our knowledge): the structure above (Alg. 1: alternate predecessor fitting and
 policy steps, j ~ Geometric(1 − γ), conditional MAFs for B_s and B_a, the two weights β_π and β_d).  Every
@@ -52,8 +65,13 @@ steps of s̄: close enough to model well, far enough to carry the policy's effec
 gradient assumes); ``beta_pi=1``, ``beta_d=1`` (the two terms weighted alike); ``n_steps=256``,
 ``predecessor_steps=50``, ``policy_steps=50``; ``batch_size=64`` and ``learning_rate=1e-3`` (our BC baseline's);
 ``predecessor_batch_size=256``, ``predecessor_lr=1e-3``; ``flow_transforms=3`` and
-``predecessor_net_arch=(64, 64)`` (zuko's MAF defaults).  ``max_grad_norm=None``: no gradient clipping (as our BC
-baseline); a policy step whose loss is not finite is skipped and counted (``gpril/skipped_policy_steps``).
+``predecessor_net_arch=(64, 64)`` (zuko's MAF defaults).  ``max_grad_norm=None``: no clipping of the policy's
+gradient (as our BC baseline); ``predecessor_max_grad_norm=10``: on Walker2d the predecessor models' gradient
+norms ran at a median of 15-180 over the first 28k env steps (seed 0), so this clips most steps — under Adam,
+whose moments normalize a step's size, that mostly keeps one outlier batch from dominating the moments; the
+run with it (and the clamping) trained on without a skipped step, its BC likelihood still rising at 28k steps
+where the run without them had collapsed at 18k.  The share of predecessor samples with a coordinate clamped
+ran at 0.4-0.8 there (23 coordinates, any one outside counts).
 
 Saving: ``save`` writes SB3's zip format (policy, state flow, action model and both Adam optimizers as state
 dicts; settings and ``num_timesteps`` in ``data``).  The replay buffer is not in it: as with SB3's off-policy
@@ -161,6 +179,22 @@ class PredecessorReplay:
             self.dones[(self.pos - 1) % self.rows] = True
         self._index = None
 
+    def bounds(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per coordinate, the least and greatest finite state (s_t or s_{t+1}) and action the buffer holds:
+        (state low, state high, action low, action high), actions flattened."""
+        if len(self) == 0:
+            raise RuntimeError("the replay buffer is empty: collect env steps first")
+        n = self.rows if self.full else self.pos
+        states = np.concatenate([self.obs[:n], self.next_obs[:n]]).reshape(-1, self.obs.shape[-1])
+        acts = self.actions[:n].reshape(n * self.n_envs, -1).astype(np.float64)
+
+        def finite_range(x):
+            x = np.where(np.isfinite(x), x, np.nan)
+            with np.errstate(all="ignore"):
+                return np.nan_to_num(np.nanmin(x, axis=0)), np.nan_to_num(np.nanmax(x, axis=0))
+
+        return (*finite_range(states), *finite_range(acts))
+
     def sample(self, n: int, gamma: float, rng: np.random.Generator):
         """n tuples (s_t, a_t, s_{t+j}), (t, env) uniform over the buffer, j ~ Geometric(1 − γ) on {1, 2, ...}
         clamped to the episode's last state."""
@@ -267,6 +301,7 @@ class GPRIL:
     :param predecessor_lr: the predecessor models' Adam learning rate.
     :param flow_transforms: autoregressive transforms of each MAF.
     :param predecessor_net_arch: hidden layers of the MAFs' networks (and of the discrete action classifier).
+    :param predecessor_max_grad_norm: clip the predecessor models' gradient norm to this.
     :param policy_steps: policy steps each round.
     :param batch_size: expert pairs (and as many predecessor samples) per policy step.
     :param learning_rate: the policy's Adam learning rate.
@@ -285,7 +320,8 @@ class GPRIL:
                  seed: int = 0, device="auto", n_envs: int = 1, n_steps: int = 256, buffer_size: int = 10_000,
                  gamma: float = 0.9, predecessor_steps: int = 50, predecessor_batch_size: int = 256,
                  predecessor_lr: float = 1e-3, flow_transforms: int = 3,
-                 predecessor_net_arch: Sequence[int] = (64, 64), policy_steps: int = 50, batch_size: int = 64,
+                 predecessor_net_arch: Sequence[int] = (64, 64), predecessor_max_grad_norm: float = 10.0,
+                 policy_steps: int = 50, batch_size: int = 64,
                  learning_rate: float = 1e-3, beta_pi: float = 1.0, beta_d: float = 1.0,
                  max_grad_norm: Optional[float] = None, policy_kwargs: Optional[Dict[str, Any]] = None,
                  tensorboard_log: Optional[str] = None, verbose: int = 0, allow_other_env: bool = False):
@@ -307,6 +343,7 @@ class GPRIL:
             raise SLILInputError(f"predecessor_net_arch must be a non-empty list of layer widths, got "
                                  f"{predecessor_net_arch!r}")
         self.predecessor_net_arch = [positive_int(h, "predecessor_net_arch") for h in predecessor_net_arch]
+        self.predecessor_max_grad_norm = positive_float(predecessor_max_grad_norm, "predecessor_max_grad_norm")
         self.policy_steps = positive_int(policy_steps, "policy_steps")
         self.batch_size = positive_int(batch_size, "batch_size")
         self.learning_rate = positive_float(learning_rate, "learning_rate")
@@ -353,7 +390,7 @@ class GPRIL:
                                         () if discrete else tuple(self.action_space.shape),
                                         np.int64 if discrete else np.float32)
         self.logger = imitation_logger(tensorboard_log, verbose, "gpril")
-        self.num_timesteps, self.n_rounds, self.skipped_policy_steps = 0, 0, 0
+        self.num_timesteps, self.n_rounds, self.skipped_policy_steps, self.skipped_predecessor_steps = 0, 0, 0, 0
         self._last_obs: Optional[np.ndarray] = None
         self._ep_info_buffer: deque = deque(maxlen=100)
 
@@ -419,6 +456,10 @@ class GPRIL:
             loss = -(log_s.mean() + log_a.mean())
             self.predecessor_optimizer.zero_grad()
             loss.backward()
+            norm = th.nn.utils.clip_grad_norm_(self.predecessor.parameters(), self.predecessor_max_grad_norm)
+            if not (th.isfinite(loss) and th.isfinite(norm)):
+                self.skipped_predecessor_steps += 1
+                continue
             self.predecessor_optimizer.step()
             state_nll.append(-log_s.mean().item())
             action_nll.append(-log_a.mean().item())
@@ -443,32 +484,54 @@ class GPRIL:
         """``n_steps`` Adam steps on :meth:`policy_loss`, each on ``batch_size`` expert pairs and as many
         predecessor samples of their states (drawn for all steps at once: the models are fixed meanwhile)."""
         expert_obs, expert_acts = self.expert_batch(n_steps * self.batch_size)
-        pred_obs = pred_acts = None
+        pred_obs = pred_acts = valid = None
+        clamped = float("nan")
         if self.beta_d > 0:
             self.predecessor.eval()
-            pred_obs, pred_acts = self.predecessor.sample(expert_obs)
-            pred_obs = pred_obs.reshape(len(pred_obs), *self.observation_space.shape)
+            pred_obs, pred_acts, valid, clamped = self.bounded_predecessor_samples(expert_obs)
         self.policy.set_training_mode(True)
         optimizer = self.policy.optimizer
         losses: Dict[str, list] = {"policy_loss": [], "bc_nll": [], "predecessor_logprob": []}
         for k in range(n_steps):
             batch = slice(k * self.batch_size, (k + 1) * self.batch_size)
-            loss, terms = self.policy_loss(expert_obs[batch], expert_acts[batch],
-                                           None if pred_obs is None else pred_obs[batch],
-                                           None if pred_acts is None else pred_acts[batch])
-            if not th.isfinite(loss):
-                self.skipped_policy_steps += 1
-                continue
+            pred = (None, None)
+            if pred_obs is not None and valid[batch].any():
+                pred = (pred_obs[batch][valid[batch]], pred_acts[batch][valid[batch]])
+            loss, terms = self.policy_loss(expert_obs[batch], expert_acts[batch], *pred)
             optimizer.zero_grad()
             loss.backward()
-            if self.max_grad_norm is not None:
-                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+            norm = th.nn.utils.clip_grad_norm_(self.policy.parameters(),
+                                               float("inf") if self.max_grad_norm is None else self.max_grad_norm)
+            if not (th.isfinite(loss) and th.isfinite(norm)):
+                self.skipped_policy_steps += 1
+                continue
             optimizer.step()
             losses["policy_loss"].append(loss.item())
             for key, value in terms.items():
                 losses[key].append(value)
         self.policy.set_training_mode(False)
-        return {key: float(np.mean(values)) for key, values in losses.items() if values}
+        out = {key: float(np.mean(values)) for key, values in losses.items() if values}
+        if valid is not None:
+            out["predecessor_clamped"] = clamped
+            out["predecessor_invalid"] = float(1.0 - valid.float().mean().item())
+        return out
+
+    def bounded_predecessor_samples(self, expert_obs: th.Tensor):
+        """One predecessor (s, a) ~ B(· | s̄) per expert state, each coordinate clamped to the replay buffer's
+        range (see the module's docstring for why); returns (states, actions, a mask of the samples whose
+        coordinates were all finite, the share of samples with a coordinate clamped)."""
+        obs, acts = self.predecessor.sample(expert_obs)
+        obs_low, obs_high, act_low, act_high = (self._tensor(b) for b in self.replay.bounds())
+        valid = th.isfinite(obs).all(dim=1)
+        outside = ((obs < obs_low) | (obs > obs_high)).any(dim=1)
+        obs = th.minimum(th.maximum(obs, obs_low), obs_high)
+        if isinstance(self.action_space, spaces.Box):
+            flat = acts.reshape(len(acts), -1)
+            valid &= th.isfinite(flat).all(dim=1)
+            outside |= ((flat < act_low) | (flat > act_high)).any(dim=1)
+            acts = th.minimum(th.maximum(flat, act_low), act_high).reshape(acts.shape)
+        clamped = float((outside & valid).float().mean().item())
+        return obs.reshape(len(obs), *self.observation_space.shape), acts, valid, clamped
 
     # ------------------------------------------------------------------------------------------------- loop
     def _init_callback(self, callback, progress_bar: bool) -> BaseCallback:
@@ -518,6 +581,7 @@ class GPRIL:
             self.logger.record("gpril/rounds", self.n_rounds)
             self.logger.record("gpril/replay_size", len(self.replay))
             self.logger.record("gpril/skipped_policy_steps", self.skipped_policy_steps)
+            self.logger.record("gpril/skipped_predecessor_steps", self.skipped_predecessor_steps)
             if self._ep_info_buffer:
                 self.logger.record("rollout/ep_rew_mean", float(np.mean([e["r"] for e in self._ep_info_buffer])))
                 self.logger.record("rollout/ep_len_mean", float(np.mean([e["l"] for e in self._ep_info_buffer])))
@@ -534,8 +598,8 @@ class GPRIL:
     # ------------------------------------------------------------------------------------------------- save
     _SETTINGS = ("seed", "n_demonstrations", "n_envs", "n_steps", "buffer_size", "gamma", "predecessor_steps",
                  "predecessor_batch_size", "predecessor_lr", "flow_transforms", "predecessor_net_arch",
-                 "policy_steps", "batch_size", "learning_rate", "beta_pi", "beta_d", "max_grad_norm",
-                 "policy_kwargs", "allow_other_env")
+                 "predecessor_max_grad_norm", "policy_steps", "batch_size", "learning_rate", "beta_pi", "beta_d",
+                 "max_grad_norm", "policy_kwargs", "allow_other_env")
 
     #: the file name a checkpoint keeps :meth:`save_replay_buffer`'s arrays under
     REPLAY_BUFFER_FILE = "replay_buffer.npz"
@@ -555,6 +619,7 @@ class GPRIL:
         data = {"method": self.method, "env_id": self.env_id, **{k: getattr(self, k) for k in self._SETTINGS},
                 "num_timesteps": self.num_timesteps, "n_rounds": self.n_rounds,
                 "skipped_policy_steps": self.skipped_policy_steps,
+                "skipped_predecessor_steps": self.skipped_predecessor_steps,
                 "observation_space": self.observation_space, "action_space": self.action_space}
         params = {"policy": self.policy.state_dict(), "policy.optimizer": self.policy.optimizer.state_dict(),
                   "state_flow": self.predecessor.state_flow.state_dict(),
@@ -580,6 +645,7 @@ class GPRIL:
         learner.predecessor_optimizer.load_state_dict(params["predecessor.optimizer"])
         learner.num_timesteps, learner.n_rounds = int(data["num_timesteps"]), int(data["n_rounds"])
         learner.skipped_policy_steps = int(data.get("skipped_policy_steps", 0))
+        learner.skipped_predecessor_steps = int(data.get("skipped_predecessor_steps", 0))
         return learner
 
 

@@ -38,10 +38,10 @@ LABELS = {"cnf": "CNF", "softflow": "SoftFlow", "dcnf": "DCNF", "cnf_ffjord": "C
 #: which of the paper's baselines a variant stands for (the paper's numbers it is shown beside)
 PAPER_VARIANT = {"cnf_ffjord": "cnf", "softflow_ref": "softflow"}
 #: a cell's CPU cost relative to a DCNF cell of as many iterations, for ``--dry-run`` before any cell of the
-#: variant has finished: training iterations (25 trajectories, batch 512) and scoring (8192 states) timed beside
-#: DCNF's on Hopper-v4 and Walker2d-v4, at the start of training — adaptive solves take more steps as a flow
-#: trains, so these are floors (FFJORD's exact trace at test, through two 20·d-wide layers, is its dearest part)
-COST = {"cnf_ffjord": 4.0, "softflow_ref": 2.0}
+#: variant has finished: whole cells (2000 iterations, Hopper-v4, 4 demonstrations, package b7b1011, one core
+#: shared with another job) took 7523 s (``cnf_ffjord``) and 2647 s (``softflow_ref``) against DCNF's 231 s —
+#: adaptive solves take more steps as a flow trains, so timing the first iterations said 4 and 2
+COST = {"cnf_ffjord": 33.0, "softflow_ref": 11.0}
 #: paper, Table 1: latent EMD for 4/11/18/25 trajectories
 PAPER_EMD = {
     ("Hopper-v4", "cnf"): (13.73, 2.69, 12.09, 11.95), ("Hopper-v4", "softflow"): (1.88, 1.42, 0.94, 0.68),
