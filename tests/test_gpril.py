@@ -225,6 +225,19 @@ def test_far_predecessor_samples_are_clamped_to_the_replay_and_non_finite_ones_l
     assert np.isfinite(terms["predecessor_logprob"]) and terms["predecessor_logprob"] > -1e3
 
 
+def test_the_replay_keeps_the_actions_the_env_received():
+    """With the unclipped samples in the buffer the predecessor term taught the policy actions outside the box,
+    which widened it further (Walker2d: log σ 4.8, means ±7 in a ±1 box)."""
+    learner = _learner("Hopper-v4")
+    with torch.no_grad():
+        learner.policy.log_std.fill_(3.0)  # σ ≈ 20: nearly every sample lands outside [-1, 1]
+    learner.collect(64)
+    acts = learner.replay.actions[:learner.replay.pos]
+    low, high = learner.action_space.low, learner.action_space.high
+    assert (acts >= low).all() and (acts <= high).all()
+    assert np.isclose(np.abs(acts), 1.0).mean() > 0.5  # the clipped ones sit on the bounds
+
+
 def test_a_non_finite_predecessor_step_is_skipped_and_the_weights_stay_finite(monkeypatch):
     learner = _learner("Hopper-v4")
     learner.collect(64)

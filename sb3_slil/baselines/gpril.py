@@ -35,8 +35,12 @@ Choices of this implementation, and why:
   price: states of a learner far from the expert land many standard deviations out (CartPole's pole angle has an
   expert std of 0.008), which the MAFs' affine layers (bounded log-scales) have to reach; replay statistics would
   instead move under the flows every round.
-- **Actions in the buffer** are the policy's samples before clipping to the action bounds (the env receives the
-  clipped ones), the actions log π(a | s) is evaluated at, as SB3's PPO keeps them.
+- **Actions in the buffer** are the ones the env received: for ``Box``, the policy's samples clipped to the action
+  bounds.  The predecessor term trains the policy towards B_a's samples, which imitate the buffer's actions; with
+  the unclipped samples there (as SB3's PPO keeps them) this fed on itself — on Walker2d (seed 0) the policy's
+  log σ rose to 4.8 and its means to ±7 in a ±1 box by 500k env steps, the NLL of the expert's actions from
+  −3.4 to +30 and the score fell from 0.45 (100k) to 0.00: an action outside the bounds, which the env never
+  sees, was still one the policy was taught to reproduce.  Clipped, B_a's samples stay within the bounds.
 - **The policy** is SB3's ``ActorCriticPolicy`` with SLIL's network (``policy_kwargs`` default: SB3's defaults,
   which ``slil.yml`` leaves unchanged); only its action distribution is trained (the value head is unused), on
   raw states (no VecNormalize: :meth:`GPRIL.get_vec_normalize_env` is None, and a VecEnv with a VecNormalize is
@@ -437,7 +441,7 @@ class GPRIL:
                     next_obs[i] = infos[i]["terminal_observation"]
                 if "episode" in infos[i]:
                     self._ep_info_buffer.append(infos[i]["episode"])
-            self.replay.add(np.asarray(self._last_obs, dtype=np.float32), actions, next_obs, dones)
+            self.replay.add(np.asarray(self._last_obs, dtype=np.float32), clipped, next_obs, dones)
             self._last_obs = new_obs
             self.num_timesteps += self.n_envs
             if callback is not None:
