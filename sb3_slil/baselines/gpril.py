@@ -528,12 +528,12 @@ class GPRIL:
         obs_low, obs_high, act_low, act_high = (self._tensor(b) for b in self.replay.bounds())
         valid = th.isfinite(obs).all(dim=1)
         outside = ((obs < obs_low) | (obs > obs_high)).any(dim=1)
-        obs = th.minimum(th.maximum(obs, obs_low), obs_high)
+        obs = th.clamp(obs, obs_low, obs_high)
         if isinstance(self.action_space, spaces.Box):
             flat = acts.reshape(len(acts), -1)
             valid &= th.isfinite(flat).all(dim=1)
             outside |= ((flat < act_low) | (flat > act_high)).any(dim=1)
-            acts = th.minimum(th.maximum(flat, act_low), act_high).reshape(acts.shape)
+            acts = th.clamp(flat, act_low, act_high).reshape(acts.shape)
         clamped = float((outside & valid).float().mean().item())
         return obs.reshape(len(obs), *self.observation_space.shape), acts, valid, clamped
 
