@@ -12,3 +12,24 @@ def _isolated_cache(tmp_path, monkeypatch):
 
 def pytest_configure(config):
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+class _KillAt:
+    """An SB3 logger stand-in that raises KeyboardInterrupt when the fit dumps iteration ``at`` — a kill at a
+    known point of ``DCNF.fit`` (set ``at`` to None to let the fit run through)."""
+
+    def __init__(self, at):
+        self.at = at
+
+    def record(self, *args, **kwargs):
+        pass
+
+    def dump(self, step=0):
+        if step == self.at:
+            raise KeyboardInterrupt(f"killed at iteration {step}")
+
+
+@pytest.fixture
+def kill_at():
+    return _KillAt
+

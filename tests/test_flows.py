@@ -464,3 +464,38 @@ def test_evaluate_flow_equals_the_metrics_one_by_one():
         metrics.evaluate_flow(flow, test, metrics=["latent_emdd"])
     with pytest.raises(SLILInputError, match="the flow is for 3-dimensional states"):
         metrics.evaluate_flow(flow, test[:, :2])
+
+
+
+def test_a_killed_fit_resumes_from_its_checkpoint_bit_for_bit(tmp_path, kill_at):
+    states = np.random.default_rng(0).normal(size=(300, 3)).astype(np.float32)
+    groups = np.repeat(np.arange(6), 50)
+    kwargs = dict(n_iterations=20, batch_size=64, eval_every=5, progress_bar=False, groups=groups)
+    small = dict(hidden_dims=(16,), seed=3, device="cpu")
+    whole = DCNF(3, **small).fit(states, **kwargs)
+    checkpoint = tmp_path / "fit.pt"
+    with pytest.raises(KeyboardInterrupt):  # killed at iteration 15's log, after iteration 10's checkpoint
+        DCNF(3, **small).fit(states, checkpoint_path=checkpoint, logger=kill_at(15), **kwargs)
+    assert checkpoint.is_file()
+    resumed = DCNF(3, **small).fit(states, checkpoint_path=checkpoint, **kwargs)
+    assert resumed.training_summary["resumed_at_iteration"] == 10
+    assert not checkpoint.exists()  # a finished fit leaves no checkpoint to resume from
+    for key, value in whole.func.state_dict().items():
+        assert torch.equal(value, resumed.func.state_dict()[key]), key
+    assert resumed.history == whole.history
+    assert resumed.calibration == whole.calibration
+
+
+def test_a_checkpoint_of_another_fit_is_refused(tmp_path, kill_at):
+    states = np.random.default_rng(0).normal(size=(200, 2)).astype(np.float32)
+    checkpoint = tmp_path / "fit.pt"
+    with pytest.raises(KeyboardInterrupt):
+        DCNF(2, hidden_dims=(8,), device="cpu").fit(states, n_iterations=20, eval_every=5, progress_bar=False,
+                                                     checkpoint_path=checkpoint, logger=kill_at(10))
+    with pytest.raises(SLILInputError, match=r"fit\.pt: a checkpoint of another fit \(learning_rate"):
+        DCNF(2, hidden_dims=(8,), device="cpu").fit(states, n_iterations=20, eval_every=5, progress_bar=False,
+                                                     checkpoint_path=checkpoint, learning_rate=5e-4)
+    checkpoint.write_bytes(b"not a checkpoint")
+    with pytest.raises(SLILInputError, match="fit.pt: not a DCNF fit checkpoint"):
+        DCNF(2, hidden_dims=(8,), device="cpu").fit(states, n_iterations=20, progress_bar=False,
+                                                     checkpoint_path=checkpoint)

@@ -672,3 +672,27 @@ def test_gpril_check_measures_the_policy_on_expert_pairs_and_the_report_names_va
     text = (tmp_path / "RESULTS.md").read_text()
     assert "| beta_d_1 | `p` | 200,192 | 0.20 | 0.10 0.20 0.30 | 150 | -3.30 | -1.20 |" in text
     assert "| beta_d_0 | `p` | 1 | 0.50 | 0.50 | 150 | — | — |" in text
+
+
+def test_a_flow_cell_killed_in_its_fit_resumes_the_fit(tmp_path, kill_at):
+    import numpy as np
+    from runner.flow_cells import FIT_CHECKPOINT, fitted_flow
+
+    from sb3_slil.flows import DCNF
+
+    states = np.random.default_rng(0).normal(size=(200, 2)).astype(np.float32)
+    logger = kill_at(10)
+
+    def fit(checkpoint_path):
+        flow = DCNF(2, hidden_dims=(8,), device="cpu").fit(states, n_iterations=15, eval_every=5, logger=logger,
+                                                           progress_bar=False, checkpoint_path=checkpoint_path)
+        return flow, {"train_states": len(states)}
+
+    with pytest.raises(KeyboardInterrupt):
+        fitted_flow(tmp_path, fit)
+    assert (tmp_path / FIT_CHECKPOINT).is_file()
+    logger.at = None
+    flow, info = fitted_flow(tmp_path, fit)
+    assert info["fit_resumed_at"] == 5 and flow.training_summary["iterations"] == 15
+    assert info["train_wall_s"] >= flow.training_summary["earlier_attempts_s"] > 0
+    assert not (tmp_path / FIT_CHECKPOINT).exists()

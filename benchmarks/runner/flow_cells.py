@@ -3,7 +3,8 @@
 
 The fitted flow is saved in the cell's folder (``flow.zip``, then ``fit.json`` with the fit's wall time), so a
 cell killed during its evaluation, which takes about as long as a short fit, does not fit again when resumed;
-a cell killed during its fit starts the fit over (``DCNF.fit`` keeps no checkpoint of its own).
+a cell killed during its fit resumes it from ``DCNF.fit``'s checkpoint in the same folder (``fit-checkpoint.pt``,
+written every ``eval_every`` iterations; the reference configurations' fits take hours).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from typing import Any, Callable, Dict, Iterable, Tuple
 
 from runner.cells import Cell
 
-FLOW_FILE, FIT_FILE = "flow.zip", "fit.json"
+FLOW_FILE, FIT_FILE, FIT_CHECKPOINT = "flow.zip", "fit.json", "fit-checkpoint.pt"
 #: overrides that go to the DCNF constructor, to ``DCNF.fit``, and to the evaluation (``n_test``: the first N
 #: held-out trajectories, default all 50; ``emd_points`` / ``marginal_points``: evaluate_flow's sample sizes)
 FLOW_KEYS = ("hidden_dims", "sigma_start", "train_divergence")
@@ -49,9 +50,10 @@ def sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def fitted_flow(workdir: Path, fit: Callable[[], Tuple[Any, Dict[str, Any]]]) -> Tuple[Any, Dict[str, Any]]:
-    """The cell's flow and its fit record (``train_wall_s`` and what ``fit`` returned): loaded from the cell's
-    folder when an earlier attempt finished its fit, else ``fit() -> (flow, info)`` and saved there."""
+def fitted_flow(workdir: Path, fit: Callable[[Path], Tuple[Any, Dict[str, Any]]]) -> Tuple[Any, Dict[str, Any]]:
+    """The cell's flow and its fit record (``train_wall_s`` over all attempts, ``fit_resumed_at`` and what ``fit``
+    returned): loaded from the cell's folder when an earlier attempt finished its fit, else
+    ``fit(checkpoint_path) -> (flow, info)`` (which passes the path to ``DCNF.fit``) and saved there."""
     from sb3_slil.common.atomic import write_text_atomic
     from sb3_slil.flows import DCNF
 
@@ -59,8 +61,10 @@ def fitted_flow(workdir: Path, fit: Callable[[], Tuple[Any, Dict[str, Any]]]) ->
     if flow_path.is_file() and fit_path.is_file():
         return DCNF.load(flow_path, "cpu"), json.loads(fit_path.read_text())
     started = time.perf_counter()
-    flow, info = fit()
-    info = {**info, "train_wall_s": round(time.perf_counter() - started, 1)}
+    flow, info = fit(Path(workdir) / FIT_CHECKPOINT)
+    summary = flow.training_summary
+    info = {**info, "train_wall_s": round(time.perf_counter() - started + summary.get("earlier_attempts_s", 0), 1),
+            "fit_resumed_at": summary.get("resumed_at_iteration")}
     flow.save(flow_path)  # atomic; fit.json last, so that a flow without its record is fitted again
     write_text_atomic(fit_path, json.dumps(info))
     return flow, info
@@ -85,7 +89,8 @@ def evaluation_row(flow, fit_info: Dict[str, Any], cell: Cell, iterations: int, 
         "solver": f"{flow.solver.method}x{flow.solver.n_steps}", "threads": torch.get_num_threads(),
         "validation_split": summary["validation_split"], "val_log_prob": "" if summary["best_val_log_prob"] is None
         else round(summary["best_val_log_prob"], 4),
-        "train_wall_s": fit_info["train_wall_s"], "test_trajectories": len(test),
+        "train_wall_s": fit_info["train_wall_s"], "fit_resumed_at": fit_info.get("fit_resumed_at") or "",
+        "test_trajectories": len(test),
         **{key: round(value, 4) if isinstance(value, float) else value for key, value in result.items()},
         "flow_sha256": sha256(Path(workdir) / FLOW_FILE),
     }

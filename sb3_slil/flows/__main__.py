@@ -28,7 +28,9 @@ def _parser() -> ArgumentParser:
                        help="the flow's settings (sb3_slil.flows.presets); the options below override them")
     train.add_argument("--n-trajectories", type=positive_int, default=None,
                        help="first N bundled trajectories (all)")
-    train.add_argument("--out", type=Path, required=True, help="flow zip to write")
+    train.add_argument("--out", type=Path, required=True,
+                       help="flow zip to write; until it is written the fit checkpoints to OUT.fit-checkpoint.pt, "
+                            "and the same command run again resumes from there")
     train.add_argument("--iterations", type=positive_int, default=2000, help="L, training iterations")
     train.add_argument("--batch-size", type=positive_int, default=512)
     train.add_argument("--learning-rate", type=positive_float, default=1e-3)
@@ -78,7 +80,8 @@ def _run(args) -> None:
         flow.extra_metadata = {"n_trajectories": len(trajectories)}
         flow.fit(states, n_iterations=args.iterations, batch_size=args.batch_size,
                  learning_rate=args.learning_rate, progress_bar=not args.no_progress,
-                 groups=trajectory_groups(trajectories, include_last=True))
+                 groups=trajectory_groups(trajectories, include_last=True),
+                 checkpoint_path=args.out.with_name(args.out.name + ".fit-checkpoint.pt"))
         flow.save(args.out)
         print(f"{flow} -> {args.out} (best held-out log-likelihood "
               f"{flow.training_summary['best_val_log_prob']:.3f})")

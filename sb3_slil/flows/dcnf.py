@@ -11,10 +11,13 @@ network, and ``"cnf_ffjord"`` and ``"softflow_ref"`` configured as FFJORD's and 
 from __future__ import annotations
 
 import copy
+import hashlib
 import math
 import numbers
+import os
 import time
 import warnings
+from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -30,11 +33,52 @@ from sb3_slil.flows.odefunc import ODEFunction, ODENet
 from sb3_slil.flows.presets import get_preset
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
+PathLike = Union[str, os.PathLike]
 
 
 def _check_count(name: str, value: Any) -> None:
     if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < 1:
         raise SLILInputError(f"{name} must be a whole number >= 1, got {value!r}")
+
+
+def _digest(tensor: torch.Tensor) -> str:
+    return hashlib.sha256(tensor.detach().cpu().contiguous().numpy().tobytes()).hexdigest()
+
+
+class FitCheckpoint:
+    """One fit's resumable state in one file, written atomically, read back with ``torch.load(weights_only=True)``
+    (tensors, numbers and lists only: loading a tampered file runs no code).
+
+    :param fingerprint: what makes the fit this fit (settings, data digests): a file written by another fit is
+        refused, naming the field that differs.
+    """
+
+    def __init__(self, path: PathLike, fingerprint: Dict[str, Any]):
+        self.path, self.fingerprint = Path(path), fingerprint
+
+    def load(self) -> Optional[Dict[str, Any]]:
+        """The saved state, or None when there is no file."""
+        if not self.path.is_file():
+            return None
+        try:
+            state = torch.load(self.path, map_location="cpu", weights_only=True)
+            saved = state["fingerprint"]
+        except Exception as exc:  # truncated, not a torch file, or not one of ours
+            raise SLILInputError(f"{self.path}: not a DCNF fit checkpoint ({type(exc).__name__}: {exc})") from None
+        for key, value in self.fingerprint.items():
+            if saved.get(key) != value:
+                raise SLILInputError(f"{self.path}: a checkpoint of another fit ({key} is {saved.get(key)!r} "
+                                     f"there, {value!r} here); remove it to start over")
+        return state
+
+    def save(self, state: Dict[str, Any]) -> None:
+        from sb3_slil.common.atomic import atomic_path
+
+        with atomic_path(self.path) as tmp:
+            torch.save({**state, "fingerprint": self.fingerprint}, tmp)
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)
 
 
 class DCNF:
@@ -177,7 +221,7 @@ class DCNF:
             validation_states: Optional[ArrayLike] = None, validation_fraction: float = 0.1,
             eval_every: int = 100, patience: Optional[int] = 10, progress_bar: bool = True,
             logger: Optional[Logger] = None, groups: Optional[ArrayLike] = None,
-            weight_decay: Optional[float] = None) -> "DCNF":
+            weight_decay: Optional[float] = None, checkpoint_path: Optional[PathLike] = None) -> "DCNF":
         """Train on expert states (paper Alg. 1); keeps the weights with the best held-out log-likelihood.
 
         :param states: (n, dim) expert states.
@@ -194,6 +238,12 @@ class DCNF:
             flow on states it was trained on.  Without it (bare arrays), states are held out one by one at
             random, and ``training_summary["validation_split"]`` says ``"state"``.
         :param weight_decay: Adam's L2 weight decay; ``None``: the variant's (0 but for ``softflow_ref``).
+        :param checkpoint_path: a file the fit's whole state is written to every ``eval_every`` iterations
+            (weights, Adam's moments, the batch and noise generator, the best weights so far, the history).  A fit
+            given a path that holds a checkpoint resumes from it and ends as the uninterrupted fit would have,
+            bit for bit on CPU; the file is removed when the fit ends.  A checkpoint of another fit (other data,
+            seed or settings) is refused.  The reference configurations' fits take hours: without it a killed
+            fit starts over.
         """
         _check_count("n_iterations", n_iterations)
         _check_count("batch_size", batch_size)
@@ -230,8 +280,24 @@ class DCNF:
         optimizer = torch.optim.Adam(self.func.parameters(), lr=learning_rate, weight_decay=weight_decay)
         best_state, best_val, bad_evals = copy.deepcopy(self.func.state_dict()), -math.inf, 0
         started = time.perf_counter()
-        bar = tqdm(range(1, n_iterations + 1), desc=f"fit {self.variant}", disable=not progress_bar)
-        iteration = 0
+        checkpoint = None if checkpoint_path is None else FitCheckpoint(checkpoint_path, {
+            "variant": self.variant, "dim": self.dim, "hidden_dims": list(self.hidden_dims), "seed": self.seed,
+            "sigma_start": self.sigma_start, "solver": self.solver.describe(), "activation": self.activation,
+            "train_divergence": self.train_divergence, "n_iterations": n_iterations, "batch_size": batch_size,
+            "learning_rate": learning_rate, "weight_decay": weight_decay, "eval_every": eval_every,
+            "patience": patience, "validation_split": split, "training_states": _digest(train_x),
+            "validation_states": _digest(validation)})
+        first, earlier_s = 1, 0.0
+        if checkpoint is not None and (state := checkpoint.load()) is not None:
+            self.func.load_state_dict(state["weights"])
+            optimizer.load_state_dict(state["optimizer"])
+            generator.set_state(state["generator"])
+            best_state, best_val, bad_evals = state["best_weights"], state["best_val"], state["bad_evals"]
+            self.history = list(state["history"])
+            first, earlier_s = state["iteration"] + 1, state["elapsed_s"]
+        bar = tqdm(range(first, n_iterations + 1), desc=f"fit {self.variant}", disable=not progress_bar,
+                   initial=first - 1, total=n_iterations)
+        iteration = first - 1
         for iteration in bar:
             self.func.train()
             self.func.divergence = self.train_divergence
@@ -272,6 +338,11 @@ class DCNF:
             self.history.append(record)
             if patience is not None and bad_evals >= patience:
                 break
+            if checkpoint is not None and iteration % eval_every == 0 and iteration < n_iterations:
+                checkpoint.save({"iteration": iteration, "weights": self.func.state_dict(),
+                                 "optimizer": optimizer.state_dict(), "generator": generator.get_state(),
+                                 "best_weights": best_state, "best_val": best_val, "bad_evals": bad_evals,
+                                 "history": self.history, "elapsed_s": earlier_s + time.perf_counter() - started})
         bar.close()
         if len(validation):
             self.func.load_state_dict(best_state)
@@ -282,8 +353,12 @@ class DCNF:
             "n_iterations": n_iterations, "batch_size": batch_size, "learning_rate": learning_rate,
             "weight_decay": weight_decay,
             "best_val_log_prob": best_val if len(validation) else None, "seed": self.seed,
-            "wall_time_s": round(time.perf_counter() - started, 2), "torch_threads": torch.get_num_threads(),
+            "wall_time_s": round(earlier_s + time.perf_counter() - started, 2),
+            "torch_threads": torch.get_num_threads(), "resumed_at_iteration": first - 1 if first > 1 else None,
+            "earlier_attempts_s": round(earlier_s, 2),
         }
+        if checkpoint is not None:
+            checkpoint.remove()
         return self
 
     @staticmethod

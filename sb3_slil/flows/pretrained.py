@@ -28,9 +28,11 @@ def pretrained_path(env_id: str, n_trajectories: Optional[int] = None) -> Path:
 
 
 def train_pretrained(env_id: str, n_trajectories: Optional[int] = None, n_iterations: int = PRETRAINED_ITERATIONS,
-                     device="cpu", progress_bar: bool = True):
+                     device="cpu", progress_bar: bool = True, checkpoint_path=None):
     """A DCNF trained the way the bundled ones are, on the first ``n_trajectories`` bundled trajectories (all
-    of them by default).  Its metadata records the env id and the number of trajectories."""
+    of them by default).  Its metadata records the env id and the number of trajectories.
+
+    :param checkpoint_path: ``DCNF.fit``'s: where a killed fit resumes from."""
     from sb3_slil.experts.demonstrations import load_demonstrations
     from sb3_slil.flows.dcnf import DCNF
     from sb3_slil.metrics import trajectory_groups, trajectory_states
@@ -40,7 +42,7 @@ def train_pretrained(env_id: str, n_trajectories: Optional[int] = None, n_iterat
     flow = DCNF(states.shape[1], seed=PRETRAINED_SEED, device=device, env_id=env_id)
     flow.extra_metadata = {"n_trajectories": len(trajectories)}
     return flow.fit(states, n_iterations=n_iterations, progress_bar=progress_bar,
-                    groups=trajectory_groups(trajectories, include_last=True))
+                    groups=trajectory_groups(trajectories, include_last=True), checkpoint_path=checkpoint_path)
 
 
 def load_pretrained(env_id: str, device="auto", n_trajectories: Optional[int] = None, progress_bar: bool = True):

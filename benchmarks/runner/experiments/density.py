@@ -63,7 +63,7 @@ def run(cell: Cell, workdir: Path) -> List[Dict]:
 
     iterations, flow_kwargs, fit_kwargs, evaluation = split_overrides(cell, ITERATIONS)
 
-    def fit():
+    def fit(checkpoint_path):
         from sb3_slil.experts.demonstrations import load_demonstrations
         from sb3_slil.flows import DCNF
         from sb3_slil.metrics import trajectory_groups, trajectory_states
@@ -73,7 +73,8 @@ def run(cell: Cell, workdir: Path) -> List[Dict]:
         flow = DCNF(train.shape[1], variant=cell.method, seed=cell.seed, device="cpu", env_id=cell.task,
                     **flow_kwargs)
         flow.fit(train, n_iterations=iterations, progress_bar=False,
-                 groups=trajectory_groups(trajectories, include_last=True), **fit_kwargs)
+                 groups=trajectory_groups(trajectories, include_last=True), checkpoint_path=checkpoint_path,
+                 **fit_kwargs)
         return flow, {"train_states": len(train)}
 
     flow, info = fitted_flow(workdir, fit)

@@ -75,12 +75,13 @@ def run(cell: Cell, workdir: Path) -> List[Dict]:
                               "install=overwrite retrains and replaces it")
     iterations, _, _, evaluation = split_overrides(cell, PRETRAINED_ITERATIONS, flow_keys=())
 
-    def fit():
+    def fit(checkpoint_path):
         from sb3_slil.experts.demonstrations import load_demonstrations
         from sb3_slil.flows.pretrained import train_pretrained
         from sb3_slil.metrics import trajectory_states
 
-        flow = train_pretrained(cell.task, cell.n_demonstrations, iterations, device="cpu", progress_bar=False)
+        flow = train_pretrained(cell.task, cell.n_demonstrations, iterations, device="cpu", progress_bar=False,
+                                checkpoint_path=checkpoint_path)
         states = trajectory_states(load_demonstrations(cell.task, n=cell.n_demonstrations), include_last=True)
         return flow, {"train_states": len(states)}
 
