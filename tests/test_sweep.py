@@ -650,7 +650,9 @@ def test_gpril_check_measures_the_policy_on_expert_pairs_and_the_report_names_va
     from sb3_slil.baselines import make_learner
     from sb3_slil.experts import load_demonstrations
 
-    assert [gpril_check.variant_of(c.kwargs) for c in gpril_check.grid()] == list(gpril_check.VARIANTS)
+    cells = [(gpril_check.variant_of(c.kwargs), c.seed) for c in gpril_check.grid()]
+    assert cells == [(name, 0) for name in gpril_check.VARIANTS] + [
+        (name, seed) for seed in (1, 2) for name in ("beta_d_0.1", "beta_d_0")]
     assert gpril_check.variant_of({}) == "beta_d_1"  # rows from before the default became 0.1
     learner = make_learner("gpril", "sb3_slil/Reacher1-v0", n_demonstrations=2, device="cpu")
     demos = load_demonstrations("sb3_slil/Reacher1-v0", n=2)
@@ -663,15 +665,26 @@ def test_gpril_check_measures_the_policy_on_expert_pairs_and_the_report_names_va
     with torch.no_grad():
         _, log_prob, _ = learner.policy.evaluate_actions(obs, acts)
     assert fit["heldout_expert_nll"] == pytest.approx(-log_prob.mean().item(), abs=1e-3)
-    common = {"cell_id": "c1", "package": "p", "mean_length": "150", "timesteps": "200000"}
+    common = {"cell_id": "c1", "package": "p", "mean_length": "150", "timesteps": "200000", "seed": "0"}
     rows = [dict(common, env_steps=str(s), scaled_return=str(v), overrides="{}")
             for s, v in ((150_016, .1), (175_104, .2), (200_192, .3))]
     rows[-1].update(dict(zip(gpril_check.POLICY_COLUMNS, ("-3.3", "-1.2"), strict=True)))
     rows.append(dict(common, cell_id="c2", env_steps="1", scaled_return="0.5", overrides='{"beta_d": 0.0}'))
     gpril_check.report(rows, tmp_path)
     text = (tmp_path / "RESULTS.md").read_text()
-    assert "| beta_d_1 | `p` | 200,192 | 0.20 | 0.10 0.20 0.30 | 150 | -3.30 | -1.20 |" in text
-    assert "| beta_d_0 | `p` | 1 | 0.50 | 0.50 | 150 | — | — |" in text
+    assert "| beta_d_1, seed 0 | `p` | 200,192 | 0.20 | 0.10 0.20 0.30 | 150 | -3.30 | -1.20 |" in text
+    assert "| beta_d_0, seed 0 | `p` | 1 | 0.50 | 0.50 | 150 | — | — |" in text
+    assert "seed by seed" not in text  # no seed has both contenders yet
+    # the contenders seed by seed; seed 1's β_d = 0.1 ran twice and the newer cell counts
+    contender = {"0.1": '{"beta_d": 0.1}', "0": '{"beta_d": 0.0}'}
+    for cell_id, seed, beta, value, date in (("a", "0", "0.1", .6, "1"), ("b", "1", "0.1", .9, "1"),
+                                             ("b", "1", "0.1", .8, "2"), ("d", "1", "0", .5, "1")):
+        rows.append(dict(common, cell_id=cell_id, package=f"p{date}", seed=seed, env_steps="200000",
+                         scaled_return=str(value), overrides=contender[beta], date=date))
+    gpril_check.report(rows, tmp_path)
+    text = (tmp_path / "RESULTS.md").read_text()
+    assert "| 0 | 0.60 | 0.50 | +0.10 |" in text and "| 1 | 0.80 | 0.50 | +0.30 |" in text
+    assert "| mean ± std | 0.70 ± 0.10 | 0.50 ± 0.00 | 0.20 ± 0.10 |" in text
 
 
 def test_a_flow_cell_killed_in_its_fit_resumes_the_fit(tmp_path, kill_at):

@@ -19,6 +19,11 @@ held-out expert NLL -3.1, -6.4, -5.7 and +1.3.  At weight 1 the predecessor term
 its own behaviour; without it the policy overfits the demonstrations; at 0.1 it is the best of the four on both
 counts (its return's lead over 0 is within one seed's spread).  GPRIL's default became β_d = 0.1.
 
+Seeds 1 and 2 (``--only seed=1,2``) rerun the two contenders, β_d = 0.1 and 0, to settle whether the predecessor
+term adds return beyond one seed's spread; the report pairs them by seed.  Seed 0's cells ran at package
+``a97d631``, whose GPRIL differs from later packages in its default β_d only (every cell here sets β_d), so the
+seeds are pooled across packages.
+
 After training, the final policy's mean negative log-likelihood of 25 held-out expert episodes' actions (the test
 split) and its mean log σ over their states say whether the predecessor term moves the policy off the expert's
 actions.  Evaluation otherwise as in the comparison (20 unseen-seed episodes, true reward, scaled).
@@ -35,6 +40,8 @@ from runner.cells import Cell
 from runner.experiments import Experiment
 
 TASK, SEED, N_DEMONSTRATIONS, TIMESTEPS, EVAL_EVERY, N_EVAL, TAIL = "Walker2d-v4", 0, 4, 200_000, 25_000, 20, 3
+#: the two best variants of seed 0, rerun on these seeds to tell them apart
+CONTENDERS, MORE_SEEDS = ("beta_d_0.1", "beta_d_0"), (1, 2)
 #: variant name -> GPRIL overrides
 VARIANTS: Dict[str, Dict[str, Any]] = {
     "beta_d_1": {"beta_d": 1.0}, "beta_d_0.3": {"beta_d": 0.3}, "beta_d_0.1": {"beta_d": 0.1},
@@ -46,8 +53,8 @@ POLICY_COLUMNS = ("heldout_expert_nll", "heldout_log_std")
 
 
 def grid() -> List[Cell]:
-    return [Cell.make("gpril_check", TASK, "gpril", N_DEMONSTRATIONS, SEED, TIMESTEPS, overrides)
-            for overrides in VARIANTS.values()]
+    return [Cell.make("gpril_check", TASK, "gpril", N_DEMONSTRATIONS, seed, TIMESTEPS, VARIANTS[name])
+            for seed in (SEED, *MORE_SEEDS) for name in (VARIANTS if seed == SEED else CONTENDERS)]
 
 
 def variant_of(overrides: Dict[str, Any]) -> str:
@@ -94,19 +101,48 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
 
     from runner.experiments.ablation import variant_table_rows
 
-    lines = [f"{TASK}, seed {SEED}, {N_DEMONSTRATIONS} demonstrations, {TIMESTEPS:,} env steps. Scaled return: "
+    lines = [f"{TASK}, {N_DEMONSTRATIONS} demonstrations, {TIMESTEPS:,} env steps. Scaled return: "
              f"mean of the last {TAIL} evaluations ({N_EVAL} unseen-seed episodes each), and each evaluation's, "
              f"every {EVAL_EVERY:,} env steps. Final policy on 25 held-out expert episodes: mean −log π(a | s) "
              "of the expert's actions and mean log σ.", "",
              "| variant | package | env steps | scaled return | each evaluation | episode length | "
              "held-out expert NLL | log σ |", "|---|---|---:|---:|---|---:|---:|---:|"]
     def name_of(r) -> str:
-        return variant_of(json.loads(r["overrides"] or "{}"))
+        return f"{variant_of(json.loads(r['overrides'] or '{}'))}, seed {r['seed']}"
 
-    lines += variant_table_rows(rows, name_of, VARIANTS, TAIL, EVAL_EVERY // 2, POLICY_COLUMNS)
+    order = [f"{name}, seed {seed}" for seed in (SEED, *MORE_SEEDS) for name in VARIANTS]
+    lines += variant_table_rows(rows, name_of, order, TAIL, EVAL_EVERY // 2, POLICY_COLUMNS)
+    lines += [""] + _contenders_by_seed(rows, name_of)
     lines += ["", "Raw rows: `benchmarks/results/gpril_check.csv`."]
     write_section("gpril_check", "GPRIL below BC: does the predecessor term add anything? (baselines issue)",
                   lines, path=results_dir / "RESULTS.md")
+
+
+def _contenders_by_seed(rows: List[Dict[str, str]], name_of) -> List[str]:
+    """β_d = 0.1 against 0 seed by seed (last-3 means; the newest cell where a seed ran twice), and the mean ± std
+    over seeds of their difference."""
+    from common import mean_std
+
+    from runner.experiments.ablation import variant_groups
+
+    score: Dict[tuple, tuple] = {}  # (variant, seed) -> (date of its cell, its last-3 mean): the newest kept
+    for name, _, curve, last in variant_groups(rows, name_of, [], TAIL, EVAL_EVERY // 2):
+        variant, _, seed = name.partition(", seed ")
+        entry = (max(r.get("date", "") for r in curve), sum(float(r["scaled_return"]) for r in last) / len(last))
+        score[variant, int(seed)] = max(entry, score.get((variant, int(seed)), entry))
+    score = {key: value for key, (_, value) in score.items()}
+    high, low = CONTENDERS
+    seeds = sorted(seed for (variant, seed) in score if variant == high and (low, seed) in score)
+    if not seeds:
+        return []
+    lines = [f"{high} against {low}, seed by seed (mean scaled return of the last {TAIL} evaluations):", "",
+             f"| seed | {high} | {low} | difference |", "|---:|---:|---:|---:|"]
+    lines += [f"| {seed} | {score[high, seed]:.2f} | {score[low, seed]:.2f} | "
+              f"{score[high, seed] - score[low, seed]:+.2f} |" for seed in seeds]
+    lines += [f"| mean ± std | {mean_std([score[high, s] for s in seeds])} | "
+              f"{mean_std([score[low, s] for s in seeds])} | "
+              f"{mean_std([score[high, s] - score[low, s] for s in seeds])} |"]
+    return lines
 
 
 EXPERIMENTS = [Experiment("gpril_check", grid, run, report, seconds_per_step=5e-3,
