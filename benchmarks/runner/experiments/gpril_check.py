@@ -125,12 +125,12 @@ def _contenders_by_seed(rows: List[Dict[str, str]], name_of) -> List[str]:
 
     from runner.experiments.ablation import variant_groups
 
-    score: Dict[tuple, tuple] = {}  # (variant, seed) -> (date of its cell, its last-3 mean): the newest kept
+    newest: Dict[tuple, tuple] = {}  # (variant, seed) -> (date of its newest cell, that cell's last-3 mean)
     for name, _, curve, last in variant_groups(rows, name_of, [], TAIL, EVAL_EVERY // 2):
         variant, _, seed = name.partition(", seed ")
         entry = (max(r.get("date", "") for r in curve), sum(float(r["scaled_return"]) for r in last) / len(last))
-        score[variant, int(seed)] = max(entry, score.get((variant, int(seed)), entry))
-    score = {key: value for key, (_, value) in score.items()}
+        newest[variant, int(seed)] = max(entry, newest.get((variant, int(seed)), entry))
+    score = {key: mean for key, (_, mean) in newest.items()}
     high, low = CONTENDERS
     seeds = sorted(seed for (variant, seed) in score if variant == high and (low, seed) in score)
     if not seeds:
