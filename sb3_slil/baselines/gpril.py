@@ -82,9 +82,11 @@ ran at 0.4-0.8 there (23 coordinates, any one outside counts).
 three evaluations was 0.09 at β_d = 1, 0.48 at 0.3, 0.66 at 0.1 and 0.54 at 0 (behaviour cloning inside this
 loop).  The final policies on held-out expert pairs: NLL -3.1 and log σ -1.6 at β_d = 1, -5.7 and -2.9 at 0.1,
 +1.3 and -3.3 at 0.  Weighted like the expert pairs, the learner's own predecessor samples keep the policy broad
-and pull it towards what it already does; without them it overfits the 4 demonstrations.  The returns at 0.1
-and 0 are within one seed's spread (their evaluations: 0.56-0.86 and 0.45-0.71), the held-out likelihoods are
-not.  The choice was made on Walker2d's seed 0, which the comparison's Walker2d seed-0 cell shares.
+and pull it towards what it already does; without them it overfits the 4 demonstrations.  On seeds 1 and 2
+(``python benchmarks/sweep.py gpril_check --only seed=1,2``) 0.1 against 0 gave 0.80 against 0.49 and 0.63
+against 0.59: over the three seeds the predecessor term leads by 0.16 ± 0.11 scaled return (positive on all
+three, clearly on one), and held-out NLL stays at -5.6 to -5.7 at 0.1 where 0 ends at +1.3 to +2.1.  The choice
+was made on Walker2d's seed 0, which the comparison's Walker2d seed-0 cell shares; seeds 1-2 did not choose it.
 
 Saving: ``save`` writes SB3's zip format (policy, state flow, action model and both Adam optimizers as state
 dicts; settings and ``num_timesteps`` in ``data``).  The replay buffer is not in it: as with SB3's off-policy
