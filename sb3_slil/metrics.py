@@ -11,7 +11,7 @@ The paper cites Ling & Okada's EMD-L1, a distance between histograms, which for 
 the L1 distance between their cumulative sums — the 1-D W1 — so a per-dimension sum is the reading that fits its
 magnitudes.  A joint point-cloud EMD cannot: its finite-sample floor (:func:`gaussian_emd_floor`, 2.1 in 11-d
 and 3.2 in 17-d at 2000 points) is above the paper's DCNF values, while the per-dimension sum's floor
-(:func:`marginal_w1_sum_floor`, about 0.45 and 0.68) sits at their level (0.49 and 0.64).
+(:func:`marginal_w1_sum_floor`, about 0.45 and 0.67) sits at their level (0.49 and 0.64).
 
 :func:`evaluate_flow` measures a fitted flow with all of these at once (the flows CLI's ``evaluate`` and the
 density benchmarks use it), under stable key names.
@@ -121,7 +121,7 @@ def latent_marginal_w1_sum(flow, states: np.ndarray, n_points: int = EMD_POINTS,
 
 def marginal_w1_sum_floor(dim: int, n_points: int = EMD_POINTS, seed: int = 0, n_repeats: int = 10) -> float:
     """What a perfect flow scores under :func:`marginal_w1_sum`: its mean over ``n_repeats`` independent N(0, I)
-    samples of ``n_points`` (about 0.45 in 11-d and 0.68 in 17-d at 2000 points; it shrinks like 1/√n)."""
+    samples of ``n_points`` (about 0.45 in 11-d and 0.67 in 17-d at 2000 points; it shrinks like 1/√n)."""
     rng = np.random.default_rng(seed + 1)
     shape = (n_points, dim)
     return float(np.mean([_column_w1_sum(rng.standard_normal(shape), rng.standard_normal(shape))

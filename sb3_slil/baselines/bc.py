@@ -4,6 +4,11 @@ Paper: "SLIL: Stabilized Likelihood-based Imitation Learning" (ICLR 2022 submiss
 trained on 70% of the expert pairs and the epoch with the lowest loss on the other 30% is kept.  BC itself:
 Pomerleau, "ALVINN: An Autonomous Land Vehicle in a Neural Network" (NeurIPS 1988); the trainer is
 ``imitation.algorithms.bc.BC``.
+
+Defaults.  The paper gives the split and the best-epoch rule, not the optimizer's numbers, so ``n_epochs=50``,
+``batch_size=64`` and ``learning_rate=1e-3`` (Adam, ``imitation``'s optimizer) are ours, kept from this project's
+first SLIL-against-BC result: the best validation epoch is kept, so epochs beyond the best cost time, not
+overfitting; the policy network is SLIL's (``policy_kwargs``), so the two differ only in how they are trained.
 """
 
 from __future__ import annotations
