@@ -632,6 +632,26 @@ def test_tail_means_leave_out_a_near_duplicate_last_evaluation():
     assert spaced["scaled_return"] == pytest.approx((1 + 2 + 3) / 3) and spaced["env_steps"] == 500_224
 
 
+def test_comparison_draws_a_method_at_its_newest_package_and_marks_its_older_cells(tmp_path):
+    """Cells of a method's older code stay in the CSV; averaged or overwritten into one curve with its current
+    cells (same seed, same env steps) they drew a mixture."""
+    from runner.experiments import comparison
+    from runner.experiments.ablation import seed_curves
+
+    def row(package, date, steps, value):
+        return {"task": "Walker2d-v4", "n_demonstrations": "4", "method": "gpril", "package": package, "seed": "0",
+                "date": date, "env_steps": str(steps), "scaled_return": str(value), "mean_length": "100"}
+
+    steps = (400_000, 450_000, 500_000)
+    new = [row("new", "2026-12-17T10:00:00", s, 0.7) for s in steps]
+    old = [row("old", "2026-12-16T10:00:00", s, 0.1) for s in steps]
+    assert seed_curves(new + old, "Walker2d-v4", "4", "gpril") == {"0": dict.fromkeys(steps, 0.7)}
+    comparison.report(new + old, tmp_path)
+    table = [line for line in (tmp_path / "RESULTS.md").read_text().splitlines() if line.startswith("| Walker")]
+    assert table == ["| Walker2d-v4 | gpril | `new` | 0 | 500,000 | 0.70 | 100 |",
+                     "| Walker2d-v4 | gpril | `old` (older code) | 0 | 500,000 | 0.10 | 100 |"]
+
+
 def test_a_single_seed_cell_is_written_without_a_std():
     """One seed's '0.79 ± 0.00' read as a measured spread of zero; it is written bare, several seeds with ±."""
     from common import mean_std

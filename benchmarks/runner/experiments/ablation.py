@@ -137,9 +137,33 @@ def tail_means(rows: List[Dict[str, str]], tail: int = TAIL, min_gap: int = 0):
     return groups
 
 
+def newest_packages(rows: List[Dict[str, str]]) -> Dict[tuple, str]:
+    """(task, n_demonstrations, method) -> the package version of its most recent row.  A method whose code
+    changed keeps its older cells in the CSV (and the tables, marked); a curve is drawn for its current code only,
+    since seeds of different code at the same env steps must not be averaged, or overwrite one another."""
+    newest: Dict[tuple, tuple] = {}
+    for row in rows:
+        key = (row["task"], row["n_demonstrations"], row["method"])
+        if key not in newest or row["date"] > newest[key][0]:
+            newest[key] = (row["date"], row["package"])
+    return {key: package for key, (_, package) in newest.items()}
+
+
+def seed_curves(rows: List[Dict[str, str]], task: str, n_demonstrations: str, method: str) -> Dict[str, Dict]:
+    """seed -> {env steps: scaled return} of one method's newest package (:func:`newest_packages`)."""
+    package = newest_packages(rows).get((task, n_demonstrations, method))
+    curves: Dict[str, Dict[int, float]] = {}
+    for r in rows:
+        if (r["task"], r["n_demonstrations"], r["method"], r["package"]) == (task, n_demonstrations, method,
+                                                                           package):
+            curves.setdefault(r["seed"], {})[int(r["env_steps"])] = float(r["scaled_return"])
+    return curves
+
+
 def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods) -> None:
     """Learning curves (scaled return, mean over seeds with their min-max band), one panel per task and number
-    of demonstrations; a method evaluated once (BC: no env steps) is a dashed level; expert 1, random 0."""
+    of demonstrations, each method at its newest package version; a method evaluated once (BC: no env steps) is
+    a dashed level; expert 1, random 0."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -156,10 +180,7 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods) -> None:
             ax = axes[i][j]
             drawn = 0
             for color, method in enumerate(methods):
-                curves: Dict[str, Dict[int, float]] = {}
-                for r in rows:
-                    if (r["task"], r["n_demonstrations"], r["method"]) == (task, n_demos, method):
-                        curves.setdefault(r["seed"], {})[int(r["env_steps"])] = float(r["scaled_return"])
+                curves = seed_curves(rows, task, n_demos, method)
                 if not curves:
                     continue
                 steps = sorted(set.intersection(*(set(c) for c in curves.values())))

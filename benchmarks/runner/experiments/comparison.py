@@ -73,9 +73,10 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
     from common import mean_std, write_section
 
-    from runner.experiments.ablation import plot_curves, tail_means
+    from runner.experiments.ablation import newest_packages, plot_curves, tail_means
 
     groups = tail_means(rows, TAIL, min_gap=EVAL_EVERY // 2)
+    newest = newest_packages(rows)
     lines = ["![comparison learning curves](comparison.png)", "",
              f"{N_DEMONSTRATIONS} demonstrations. Scaled return (expert 1, uniform random 0): per seed the mean "
              f"of its last {TAIL} evaluations ({N_EVAL} episodes each, env seeds no training used, true reward, "
@@ -83,14 +84,18 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
              "| task | method | package | seeds | env steps (min over seeds) | scaled return | episode length |",
              "|---|---|---|---|---:|---:|---:|"]
     order = {m: i for i, m in enumerate(METHODS)}
-    for (task, _, method, package), group in sorted(
-            groups.items(), key=lambda kv: (kv[0][0], order.get(kv[0][2], 99), kv[0][3])):
+    for (task, n_demos, method, package), group in sorted(
+            groups.items(), key=lambda kv: (kv[0][0], order.get(kv[0][2], 99),
+                                            kv[0][3] != newest[kv[0][:3]], kv[0][3])):
         scaled = [g["scaled_return"] for g in group]
         seeds = ", ".join(str(g["seed"]) for g in sorted(group, key=lambda g: g["seed"]))
-        lines.append(f"| {task} | {method} | `{package}` | {seeds} | {min(g['env_steps'] for g in group):,} | "
-                     f"{mean_std(scaled)} | "
+        older = "" if package == newest[(task, n_demos, method)] else " (older code)"
+        lines.append(f"| {task} | {method} | `{package}`{older} | {seeds} | "
+                     f"{min(g['env_steps'] for g in group):,} | {mean_std(scaled)} | "
                      f"{np.mean([g['mean_length'] for g in group]):.0f} |")
-    lines += ["", "Methods: `sb3_slil.baselines` (each module's docstring gives its defaults and their sources); "
+    lines += ["", "A method with cells from several package versions is drawn at its newest (the one whose "
+              "latest row is most recent); its older ones stay in the table, marked, below it.", "",
+              "Methods: `sb3_slil.baselines` (each module's docstring gives its defaults and their sources); "
               "PPO-based ones on `hyperparams/slil.yml`'s PPO settings. Raw rows (learning curves): "
               "`benchmarks/results/comparison.csv`."]
     plot_curves(rows, results_dir / "comparison.png", TASKS, METHODS)
