@@ -636,7 +636,7 @@ def test_comparison_draws_a_method_at_its_newest_package_and_marks_its_older_cel
     """Cells of a method's older code stay in the CSV; averaged or overwritten into one curve with its current
     cells (same seed, same env steps) they drew a mixture."""
     from runner.experiments import comparison
-    from runner.experiments.ablation import seed_curves
+    from runner.experiments.ablation import newest_packages, seed_curves
 
     def row(package, date, steps, value):
         return {"task": "Walker2d-v4", "n_demonstrations": "4", "method": "gpril", "package": package, "seed": "0",
@@ -645,7 +645,8 @@ def test_comparison_draws_a_method_at_its_newest_package_and_marks_its_older_cel
     steps = (400_000, 450_000, 500_000)
     new = [row("new", "2026-12-17T10:00:00", s, 0.7) for s in steps]
     old = [row("old", "2026-12-16T10:00:00", s, 0.1) for s in steps]
-    assert seed_curves(new + old, "Walker2d-v4", "4", "gpril") == {"0": dict.fromkeys(steps, 0.7)}
+    assert newest_packages(new + old) == newest_packages(old + new) == {("Walker2d-v4", "4", "gpril"): "new"}
+    assert seed_curves(new + old, "Walker2d-v4", "4", "gpril", "new") == {"0": dict.fromkeys(steps, 0.7)}
     comparison.report(new + old, tmp_path)
     table = [line for line in (tmp_path / "RESULTS.md").read_text().splitlines() if line.startswith("| Walker")]
     assert table == ["| Walker2d-v4 | gpril | `new` | 0 | 500,000 | 0.70 | 100 |",

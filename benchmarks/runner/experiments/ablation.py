@@ -149,9 +149,9 @@ def newest_packages(rows: List[Dict[str, str]]) -> Dict[tuple, str]:
     return {key: package for key, (_, package) in newest.items()}
 
 
-def seed_curves(rows: List[Dict[str, str]], task: str, n_demonstrations: str, method: str) -> Dict[str, Dict]:
-    """seed -> {env steps: scaled return} of one method's newest package (:func:`newest_packages`)."""
-    package = newest_packages(rows).get((task, n_demonstrations, method))
+def seed_curves(rows: List[Dict[str, str]], task: str, n_demonstrations: str, method: str,
+                package: str) -> Dict[str, Dict]:
+    """seed -> {env steps: scaled return} of one method's cells of one package version."""
     curves: Dict[str, Dict[int, float]] = {}
     for r in rows:
         if (r["task"], r["n_demonstrations"], r["method"], r["package"]) == (task, n_demonstrations, method,
@@ -172,6 +172,7 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods) -> None:
 
     tasks = [t for t in tasks if any(r["task"] == t for r in rows)]
     demos = sorted({r["n_demonstrations"] for r in rows}, key=int)
+    newest = newest_packages(rows)
     if not tasks:
         return
     fig, axes = plt.subplots(len(demos), len(tasks), figsize=(4.5 * len(tasks), 3.4 * len(demos)), squeeze=False)
@@ -180,7 +181,7 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods) -> None:
             ax = axes[i][j]
             drawn = 0
             for color, method in enumerate(methods):
-                curves = seed_curves(rows, task, n_demos, method)
+                curves = seed_curves(rows, task, n_demos, method, newest.get((task, n_demos, method)))
                 if not curves:
                     continue
                 steps = sorted(set.intersection(*(set(c) for c in curves.values())))

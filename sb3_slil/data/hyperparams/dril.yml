@@ -1,10 +1,10 @@
 # DRIL hyperparameters in RL-Zoo's format: python -m rl_zoo3.train --algo dril --env Walker2d-v4
 #
 # DRIL (Brantley et al., ICLR 2020, "Disagreement-Regularized Imitation Learning") is PPO on the ensemble's clipped
-# disagreement reward plus a BC step after every PPO minibatch step (sb3_slil.baselines.dril). The PPO settings
-# are SLIL's for each task (slil.yml without SLIL's own keys), so the two differ in the imitation signal only.
-# Every entry trains from the package's bundled demonstrations of that env. Observations are normalized for the
-# policy only (the ensemble reads raw states beneath VecNormalize); the reward is already +1 / -1.
+# disagreement reward plus a BC step after every PPO minibatch step (sb3_slil.baselines.dril). The PPO settings are
+# SLIL's for each task (slil.yml without SLIL's own keys), so the two differ in the imitation signal only. Every
+# entry trains from the package's bundled demonstrations of that env. Observations are normalized for the policy
+# only (the ensemble reads raw states beneath VecNormalize); the reward is already +1 / -1.
 # n_ensemble, quantile, ensemble_lr, ensemble_batch_size, bc_batch_size: the paper's reference code;
 # ensemble_epochs: ours (see the module docstring).
 
