@@ -175,7 +175,8 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods) -> None:
     newest = newest_packages(rows)
     if not tasks:
         return
-    fig, axes = plt.subplots(len(demos), len(tasks), figsize=(4.5 * len(tasks), 3.4 * len(demos)), squeeze=False)
+    # each panel's legend sits to its right, where it cannot hide a curve (inside, it covered the low ones)
+    fig, axes = plt.subplots(len(demos), len(tasks), figsize=(6.2 * len(tasks), 3.4 * len(demos)), squeeze=False)
     for i, n_demos in enumerate(demos):
         for j, task in enumerate(tasks):
             ax = axes[i][j]
@@ -202,7 +203,7 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods) -> None:
             ax.set_xlabel("env steps")
             ax.set_ylabel("scaled return (expert 1, random 0)")
             if drawn:
-                ax.legend(fontsize=7)
+                ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
             else:
                 ax.text(0.5, 0.5, "no finished cells yet", ha="center", va="center", transform=ax.transAxes)
     fig.tight_layout()
