@@ -182,7 +182,8 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     if not envs:
         return
     series = list(dict.fromkeys(r["series"] for r in rows))
-    fig, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 3.8), squeeze=False)
+    # each panel's legend sits to its right, where it cannot hide a series (inside, it covered the Series 1 curves)
+    fig, axes = plt.subplots(1, len(envs), figsize=(6.6 * len(envs), 3.8), squeeze=False)
     for ax, env_id in zip(axes[0], envs, strict=True):
         for k, name in enumerate(series):
             subset = [r for r in rows if r["series"] == name]
@@ -195,7 +196,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
                             ls=("-", "--", ":", "-.")[k % 4])
         ax.set(title=env_id, xlabel="number of training trajectories", ylabel="test log-likelihood (nats/state)")
         ax.grid(alpha=0.3)
-        ax.legend()
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.tight_layout()
     fig.savefig(Path(results_dir) / "density_fig9.png", dpi=120)
 
