@@ -11,9 +11,14 @@ from sb3_slil.flows import load_pretrained
 from sb3_slil.tasks import TASK_IDS, TASKS
 
 
-def test_bundled_data_stays_under_50_mb():
+def test_bundled_data_stays_under_64_mb():
+    """A guard against checking in a replay buffer or a run folder, not a tight fit.
+
+    It was 50 MiB until the SAC Humanoid expert walked: its 25 demonstrations (376-d states, mostly 1000-step
+    episodes) are 24 MiB compressed where the falling TRPO expert's 162-step ones were 4, and its SAC zip (actor,
+    twin critics and their target, optimizer states SB3's loader requires) is 7 MiB."""
     total = sum(p.stat().st_size for p in DATA_DIR.rglob("*") if p.is_file())
-    assert total < 50 * 2**20, f"bundled data is {total / 2**20:.1f} MB"
+    assert total < 64 * 2**20, f"bundled data is {total / 2**20:.1f} MB"
 
 
 @pytest.mark.parametrize("env_id", TASK_IDS)

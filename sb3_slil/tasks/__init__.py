@@ -81,8 +81,9 @@ TASKS: Dict[str, Task] = {
         Task("Ant-v4", zoo_hyperparams="Ant-v4"),
         # TRPO at 1M steps fell after ~160 steps (return ~870), and TRPO needs far more than two cores allow to
         # run Humanoid; SAC with RL-Zoo's sac.yml entry is the sample-efficient choice (the corrections issue
-        # allows SAC or PPO). RL-Zoo's budget is 2M; 1M first, raised (the run resumes) if it falls short.
-        Task("Humanoid-v4", zoo_hyperparams="Humanoid-v4", n_timesteps=1_000_000, expert_algo="sac"),
+        # allows SAC or PPO). RL-Zoo's budget is 2M; the run was checked every 100k steps and 500k already met
+        # the issue's bar (>= 5000 return, >= 900 steps over 50 fresh episodes), so 500k is the bundled budget.
+        Task("Humanoid-v4", zoo_hyperparams="Humanoid-v4", n_timesteps=500_000, expert_algo="sac"),
     ]
 }
 
