@@ -71,6 +71,25 @@ def test_demonstrations_of_another_env_are_refused(method):
 
 
 
+@pytest.mark.parametrize("seed", ["x", -1, 1.5, True, 2 ** 32])
+def test_a_bad_seed_is_refused_by_name(seed):
+    with pytest.raises(SLILInputError, match=r"^seed must be an integer in \[0, 2\*\*32\) or None, got "):
+        make_learner("bc", "CartPole-v1", seed=seed, device="cpu", **TINY["bc"])
+
+
+def test_a_list_of_box_actions_outside_the_env_s_bounds_is_refused():
+    """Issue 28 §4: a list records no env id, so beyond its shapes its actions' bounds are what can be checked."""
+    from imitation.data.types import TrajectoryWithRew
+
+    trajectories = load_demonstrations("sb3_slil/Reacher1-v0", n=2)
+    first, second = trajectories
+    scaled = [first, TrajectoryWithRew(obs=second.obs, acts=second.acts * 4, infos=None, terminal=second.terminal,
+                                       rews=second.rews)]
+    with pytest.raises(SLILInputError, match=r"^demonstrations: trajectory 1 field 'acts' has \d+ of \d+ "
+                                             r"coordinates outside the env's action bounds \[-1, 1\]$"):
+        make_learner("bc", "sb3_slil/Reacher1-v0", demonstrations=scaled, device="cpu", **TINY["bc"])
+
+
 @pytest.mark.parametrize("method", list(METHODS))
 def test_every_learner_evaluates_through_the_one_evaluation(method):
     """The runner's evaluation takes any learner the same way: its predict and its VecNormalize."""

@@ -215,3 +215,43 @@ def test_in_memory_trajectories_must_fit_the_spaces():
         validate_trajectories([], "demos")
     with pytest.raises(SLILInputError, match="trajectory 1 is a dict, not an imitation Trajectory"):
         validate_trajectories([_trajectories()[0], {"obs": 1}], "demos")
+
+
+def test_box_actions_outside_the_bounds_are_refused_with_a_count():
+    """Issue 28 §4: a list's Box actions were not checked against the bounds (a RescaleAction left 69% outside)."""
+    import gymnasium as gym
+
+    box = gym.spaces.Box(-0.5, 0.5, (2,))
+    inside = _trajectories(discrete=False)
+    inside = [_with(t, acts=np.clip(t.acts, -0.5, 0.5)) for t in inside]
+    inside[0] = _with(inside[0], acts=np.full_like(inside[0].acts, 0.5 * (1 + 1e-7)))  # within the tolerance
+    assert len(validate_trajectories(inside, "demos", action_space=box)) == 3
+    outside = list(inside)
+    acts = outside[1].acts.copy()
+    acts[0, 1], acts[3, 0] = 0.6, -0.51
+    outside[1] = _with(outside[1], acts=acts)
+    message = (r"^demos: trajectory 1 field 'acts' has 2 of 10 coordinates outside the env's action bounds "
+               r"\[-0.5, 0.5\]$")
+    with pytest.raises(SLILInputError, match=message):
+        validate_trajectories(outside, "demos", action_space=box)
+    uneven = gym.spaces.Box(np.array([-1.0, -0.25], dtype=np.float32), np.array([1.0, 0.25], dtype=np.float32))
+    acts = np.zeros((5, 2), dtype=np.float32)
+    acts[:, 0], acts[2, 1] = -1.0, 0.3
+    with pytest.raises(SLILInputError, match=r"^demos: trajectory 0 field 'acts' has 1 of 10 coordinates outside "
+                                             r"the env's action bounds \[\[-1, -0.25\], \[1, 0.25\]\]$"):
+        validate_trajectories([_with(inside[1], acts=acts)], "demos", action_space=uneven)
+
+
+def test_discrete_actions_out_of_range_are_counted_and_messages_say_the_env_s_once():
+    import gymnasium as gym
+
+    bad = _trajectories()
+    bad[2] = _with(bad[2], acts=np.array([0, 1, 2, -1, 1]))
+    with pytest.raises(SLILInputError, match=r"^demos: trajectory 2 field 'acts' holds 2 of 5 actions outside the "
+                                             r"env's Discrete\(2\) \(integers 0 to 1\)$"):
+        validate_trajectories(bad, "demos", action_space=gym.spaces.Discrete(2))
+    with pytest.raises(SLILInputError, match=r"outside CartPole-v1's Discrete\(2\)"):
+        validate_trajectories(bad, "demos", env_id="CartPole-v1")
+    with pytest.raises(SLILInputError, match="integer actions for the env's Discrete space") as info:
+        validate_trajectories(_trajectories(discrete=False), "demos", action_space=gym.spaces.Discrete(2))
+    assert "'s's" not in str(info.value)

@@ -58,14 +58,20 @@ def make_learner(method: str, env, demonstrations=None, n_demonstrations: Option
     :param demonstrations: expert trajectories (an ``imitation`` ``Trajectory`` list), a demonstration ``.npz``
         or an env id; default: the env's bundled ones.  Checked against the env's spaces and env id.
     :param n_demonstrations: use only the first N trajectories.
-    :param seed: seeds the learner (weights, sampling, the env it builds).
+    :param seed: seeds the learner (weights, sampling, the env it builds): an integer in [0, 2**32), or None
+        (unseeded, as SB3's ``seed=None``).
     :param device: SB3's device argument.
     :param hyperparams: the method's own arguments (see its module); PPO-based methods start from the task's
         ``slil.yml`` PPO settings, which these override.
-    :raises SLILInputError: an unknown method (naming the known ones), demonstrations of another env.
+    :raises SLILInputError: an unknown method (naming the known ones), a seed that is not an integer in
+        [0, 2**32), demonstrations of another env.
     """
-    return _entry(method, 0)(env, demonstrations=demonstrations, n_demonstrations=n_demonstrations, seed=seed,
-                             device=device, **hyperparams)
+    from sb3_slil.baselines.common import check_seed
+
+    build = _entry(method, 0)
+    seed = check_seed(seed, "seed")
+    return build(env, demonstrations=demonstrations, n_demonstrations=n_demonstrations, seed=seed, device=device,
+                 **hyperparams)
 
 
 def load_learner(method: str, path: Union[str, Path], env=None, device: Union[str, Any] = "auto", **kwargs):

@@ -29,6 +29,19 @@ def non_negative_int(value: Any, name: str) -> int:
     return int(value)
 
 
+#: seeds reach ``np.random.seed`` (SB3's ``set_random_seed``), which takes integers in [0, 2**32)
+MAX_SEED = 2 ** 32
+
+
+def check_seed(value: Any, name: str = "seed") -> Optional[int]:
+    """A seed as SB3 takes it: an integer in [0, 2**32), or None (unseeded)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value < MAX_SEED:
+        raise SLILInputError(f"{name} must be an integer in [0, 2**32) or None, got {value!r}")
+    return int(value)
+
+
 def positive_float(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not 0 < value < float("inf"):
         raise SLILInputError(f"{name} must be a finite number > 0, got {value!r}")
@@ -248,7 +261,8 @@ def expert_pairs(trajectories: Sequence) -> Tuple[np.ndarray, np.ndarray]:
     return obs, acts
 
 
-__all__ = ["env_id_of", "expert_pairs", "find_normalize", "imitation_logger", "install_beneath_normalize",
-           "load_demonstrations", "make_env", "non_negative_int", "positive_float", "positive_int", "ppo_settings",
+__all__ = ["check_seed", "env_id_of", "expert_pairs", "find_normalize", "imitation_logger",
+           "install_beneath_normalize", "load_demonstrations", "make_env", "non_negative_int", "positive_float",
+           "positive_int", "ppo_settings",
            "read_learner", "read_learner_of", "save_learner", "slil_only_keys", "StateActionRewardVecWrapper",
            "task_config"]

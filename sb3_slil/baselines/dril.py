@@ -20,11 +20,12 @@ C_U(s, a) (paper §3, "Var_{π∼Π_E}(π(a|s))"):
 Defaults from the paper's reference code: E = 5 members on resamples drawn with replacement, quantile 0.98,
 ensemble learning rate 2.5e-4 and batch 100, the BC term's batch 100.  Ours, and why: ``ensemble_epochs=50``
 (the reference trains 2001 epochs on a few trajectories; 50 epochs over 25 trajectories is as many gradient steps
-as our BC baseline takes, and minutes on a CPU); members share the policy's network (``policy_kwargs``) and read
-states standardized with the expert's mean and standard deviation (raw MuJoCo states are badly scaled); one
-quantile over all expert pairs for every action (the paper's).  Three defects of the reference code are not
-reproduced: its per-action quantile bounds were closures binding the loop variable late (every action got the
-last action's bound), its no-clipping branch names an undefined variable, and its quantile came from
+as our BC baseline takes; the E members train together as one stacked network, 14 s of one CPU thread on
+Walker2d-v4's 25, ``benchmarks/bench_dril_ensemble.py``); members share the policy's network (``policy_kwargs``'s
+MLP) and read states standardized with the expert's mean and standard deviation (raw MuJoCo states are badly
+scaled); one quantile over all expert pairs for every action (the paper's).  Three defects of the reference code
+are not reproduced: its per-action quantile bounds were closures binding the loop variable late (every action got
+the last action's bound), its no-clipping branch names an undefined variable, and its quantile came from
 demonstrations the ensemble was not trained on.  Here the quantile is taken over the expert pairs the ensemble
 was fitted to (the union of its resamples), so "+1 on the expert's own pairs" holds by construction for 98% of
 them.
@@ -43,7 +44,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import PPO
-from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from sb3_slil.baselines.common import (
@@ -56,6 +57,7 @@ from sb3_slil.baselines.common import (
     positive_int,
     ppo_settings,
 )
+from sb3_slil.common.ensemble import StackedPolicies, member_network
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
@@ -67,10 +69,16 @@ CONTINUOUS_COSTS = ("projected", "trace")
 class DisagreementEnsemble(th.nn.Module):
     """E behaviour-cloned policies on standardized raw states, and their disagreement C_U(s, a).
 
+    The members are one :class:`~sb3_slil.common.ensemble.StackedPolicies` network (``members``: each weight
+    stacked along a leading member axis, trained in one pass for all E); member k computes what an
+    ``ActorCriticPolicy`` with its weights computes.  Zips saved when the members were E separate
+    ``ActorCriticPolicy`` modules (``members.{k}.…``) load into it.
+
     :param observation_space: the env's (raw) observation space.
     :param action_space: the env's action space (``Discrete`` or ``Box``).
     :param n_members: E.
-    :param policy_kwargs: each member's network (SB3 ``ActorCriticPolicy`` arguments).
+    :param policy_kwargs: each member's network (SB3 ``ActorCriticPolicy`` arguments: ``net_arch``'s ``pi``
+        layers, ``activation_fn``, ``ortho_init``, ``log_std_init``).
     :param continuous_cost: ``"projected"`` or ``"trace"`` (see the module docstring); ignored for ``Discrete``.
     """
 
@@ -85,46 +93,93 @@ class DisagreementEnsemble(th.nn.Module):
         if positive_int(n_members, "n_ensemble") < 2:
             raise SLILInputError("n_ensemble must be at least 2 (a variance over the members)")
         self.action_space, self.continuous_cost = action_space, continuous_cost
-        self.members = th.nn.ModuleList(
-            ActorCriticPolicy(observation_space, action_space, lambda _: 0.0, **(policy_kwargs or {}))
-            for _ in range(n_members))
         dim = int(np.prod(observation_space.shape))
+        self.members = StackedPolicies(n_members, dim, action_space, **member_network(policy_kwargs, "DRIL"))
         self.register_buffer("obs_mean", th.zeros(dim))
         self.register_buffer("obs_std", th.ones(dim))
+        self.register_load_state_dict_pre_hook(_stack_member_state_dicts)
 
     def _standardize(self, obs: th.Tensor) -> th.Tensor:
         return (obs.reshape(len(obs), -1) - self.obs_mean) / self.obs_std
 
     def log_prob(self, k: int, obs: th.Tensor, acts: th.Tensor) -> th.Tensor:
         """log π_k(a | s) of member k (what its BC loss maximizes)."""
-        _, log_prob, _ = self.members[k].evaluate_actions(self._standardize(obs), acts)
-        return log_prob
+        return self.members.log_prob(self._standardize(obs), acts.expand(self.members.n_members, *acts.shape))[k]
+
+    def fit(self, obs: np.ndarray, acts: np.ndarray, epochs: int, batch_size: int, lr: float,
+            rng: np.random.Generator) -> np.ndarray:
+        """Standardize with the pairs' mean and std, then fit every member by BC on its own bootstrap resample of
+        them, all members in one network (:meth:`StackedPolicies.fit_bootstrap`); returns each member's mean
+        negative log-likelihood over its last epoch."""
+        n = len(obs)
+        flat = obs.reshape(n, -1)
+        self.obs_mean.copy_(th.as_tensor(flat.mean(0)))
+        self.obs_std.copy_(th.as_tensor(np.maximum(flat.std(0), 1e-6)))
+        device = self.obs_mean.device
+        x = self._standardize(th.as_tensor(obs, dtype=th.float32, device=device))
+        acts_t = th.as_tensor(acts, device=device,
+                              dtype=th.long if isinstance(self.action_space, spaces.Discrete) else th.float32)
+        self.train()
+        try:
+            return self.members.fit_bootstrap(x, acts_t, epochs, batch_size, lr, rng)
+        finally:
+            self.eval()
 
     @th.no_grad()
     def cost(self, obs: np.ndarray, acts: np.ndarray, batch_size: int = 4096) -> np.ndarray:
         """C_U(s, a) for a batch of raw states and actions, shape (n,)."""
         device = self.obs_mean.device
+        n_members = self.members.n_members
         out = []
         for start in range(0, len(obs), batch_size):
             o = th.as_tensor(np.asarray(obs[start:start + batch_size], dtype=np.float32), device=device)
-            x = self._standardize(o)
-            dists = [m.get_distribution(x).distribution for m in self.members]
+            heads = self.members(self._standardize(o))  # (E, n, ·): every member's logits or mean actions
             if isinstance(self.action_space, spaces.Discrete):
                 a = th.as_tensor(np.asarray(acts[start:start + batch_size]), device=device).long().reshape(-1)
-                probs = th.stack([d.probs.gather(1, a[:, None]).squeeze(1) for d in dists])  # (E, n): π_i(a|s)
-                out.append(probs.var(0, unbiased=True))
+                probs = th.softmax(heads, -1).gather(-1, a.expand(n_members, -1)[..., None]).squeeze(-1)
+                out.append(probs.var(0, unbiased=True))  # probs (E, n): π_i(a|s)
             else:
-                low = th.as_tensor(self.action_space.low, dtype=th.float32, device=device)
-                high = th.as_tensor(self.action_space.high, dtype=th.float32, device=device)
-                means = th.stack([th.clamp(d.mean, low, high) for d in dists])  # (E, n, d): μ_i(s)
+                low = th.as_tensor(self.action_space.low, dtype=th.float32, device=device).reshape(-1)
+                high = th.as_tensor(self.action_space.high, dtype=th.float32, device=device).reshape(-1)
+                means = th.clamp(heads, low, high)  # (E, n, d): μ_i(s)
                 if self.continuous_cost == "trace":
                     out.append(means.var(0, unbiased=True).sum(-1))
                 else:
                     a = th.as_tensor(np.asarray(acts[start:start + batch_size], dtype=np.float32), device=device)
                     a = th.clamp(a.reshape(means.shape[1:]), low, high)
                     projected = ((means - means.mean(0)) * a).sum(-1)  # (E, n): (μ_i − μ̄)ᵀ a
-                    out.append((projected ** 2).sum(0) / (len(self.members) - 1))  # aᵀ Cov_i[μ_i] a
+                    out.append((projected ** 2).sum(0) / (n_members - 1))  # aᵀ Cov_i[μ_i] a
         return th.cat(out).cpu().numpy() if out else np.zeros(0, dtype=np.float32)
+
+
+def _stack_member_state_dicts(module: DisagreementEnsemble, state_dict, prefix: str, *_) -> None:
+    """Load-state-dict pre-hook: a state dict saved when the members were E ``ActorCriticPolicy`` modules
+    (``members.{k}.mlp_extractor.policy_net.{2j}``, ``members.{k}.action_net``, ``members.{k}.log_std``; their
+    value side was never trained) is rewritten in place into the stacked layout.  Any other mismatch is left to
+    ``load_state_dict``'s own strict check."""
+    old = f"{prefix}members."
+    if not any(key[len(old):].split(".")[0].isdigit() for key in state_dict if key.startswith(old)):
+        return
+    members = module.members
+    names = {f"hidden.{j}": f"mlp_extractor.policy_net.{2 * j}" for j in range(len(members.hidden))}
+    names["head"] = "action_net"
+    wanted = [f"{old}{k}.{name}.{p}" for k in range(members.n_members) for name in names.values()
+              for p in ("weight", "bias")]
+    if not members.discrete:
+        wanted += [f"{old}{k}.log_std" for k in range(members.n_members)]
+    if not all(key in state_dict for key in wanted):
+        return
+    stacked = {}
+    for new, name in names.items():
+        stacked[f"{old}{new}.weight"] = th.stack([state_dict[f"{old}{k}.{name}.weight"].T
+                                                  for k in range(members.n_members)])
+        stacked[f"{old}{new}.bias"] = th.stack([state_dict[f"{old}{k}.{name}.bias"][None]
+                                                for k in range(members.n_members)])
+    if not members.discrete:
+        stacked[f"{old}log_std"] = th.stack([state_dict[f"{old}{k}.log_std"] for k in range(members.n_members)])
+    for key in [key for key in state_dict if key.startswith(old)]:
+        del state_dict[key]
+    state_dict.update(stacked)
 
 
 class VecDRILReward(StateActionRewardVecWrapper):
@@ -233,32 +288,14 @@ class DRIL(PPO):
 
     # ------------------------------------------------------------------------------------------------- ensemble
     def train_ensemble(self) -> None:
-        """Fit each member by BC on its own bootstrap resample of the expert pairs, then set the clipping bound
-        to the ``quantile`` of C_U over those pairs (those the ensemble was fitted to)."""
+        """Fit each member by BC on its own bootstrap resample of the expert pairs (all members at once, in one
+        stacked network), then set the clipping bound to the ``quantile`` of C_U over those pairs (those the
+        ensemble was fitted to)."""
         obs, acts = self._expert_obs, self._expert_acts
-        n = len(obs)
-        self.ensemble.obs_mean.copy_(th.as_tensor(obs.reshape(n, -1).mean(0)))
-        self.ensemble.obs_std.copy_(th.as_tensor(np.maximum(obs.reshape(n, -1).std(0), 1e-6)))
-        rng = np.random.default_rng(self.seed)
-        discrete = isinstance(self.action_space, spaces.Discrete)
-        obs_t = th.as_tensor(obs, device=self.device)
-        acts_t = th.as_tensor(acts, device=self.device, dtype=th.long if discrete else th.float32)
-        self.ensemble.train()
-        for k in range(self.n_ensemble):
-            resample = rng.integers(0, n, size=n)  # bootstrap: n pairs drawn with replacement
-            optimizer = th.optim.Adam(self.ensemble.members[k].parameters(), lr=self.ensemble_lr)
-            for _ in range(self.ensemble_epochs):
-                order = resample[rng.permutation(n)]
-                losses = []
-                for start in range(0, n, self.ensemble_batch_size):
-                    batch = th.as_tensor(order[start:start + self.ensemble_batch_size], device=self.device)
-                    loss = -self.ensemble.log_prob(k, obs_t[batch], acts_t[batch]).mean()
-                    optimizer.zero_grad()
-                    loss.backward()
-                    optimizer.step()
-                    losses.append(loss.item())
-            self.logger.record(f"dril/ensemble_{k}_nll", float(np.mean(losses)))
-        self.ensemble.eval()
+        nll = self.ensemble.fit(obs, acts, self.ensemble_epochs, self.ensemble_batch_size, self.ensemble_lr,
+                                np.random.default_rng(self.seed))
+        for k, value in enumerate(nll):
+            self.logger.record(f"dril/ensemble_{k}_nll", float(value))
         self.cost_threshold = float(np.quantile(self.ensemble.cost(obs, acts), self.quantile))
         self.logger.record("dril/cost_threshold", self.cost_threshold)
 

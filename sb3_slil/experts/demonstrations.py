@@ -48,6 +48,8 @@ TRAIN_SEED = 0
 TEST_SEED = 10_000
 #: the paper evaluates density models on 50 held-out expert trajectories (§5.2)
 N_TEST_EPISODES = 50
+#: Box actions may exceed the bounds by this much, relative to the bound (absolute below |bound| = 1)
+BOUNDS_RTOL = 1e-6
 _FIELDS = ("format", "env_id", "obs", "acts", "rews", "lengths", "terminal", "modes", "seed")
 
 
@@ -85,25 +87,46 @@ def _check_numbers(where: str, index: int, name: str, values) -> None:
         raise SLILInputError(f"{where}: trajectory {index} field '{name}' holds NaN or inf at step {step}")
 
 
+def _bounds_text(bound: np.ndarray) -> str:
+    """A Box bound for a message: one number when every coordinate shares it, else the array on one line."""
+    flat = np.asarray(bound).reshape(-1)
+    if flat.size and (flat == flat[0]).all():
+        return f"{flat[0]:g}"
+    return "[" + ", ".join(f"{value:g}" for value in flat) + "]"
+
+
 def _check_spaces(where: str, index: int, obs: np.ndarray, acts: np.ndarray, observation_space: gym.Space,
-                  action_space: gym.Space, space_owner: str) -> None:
+                  action_space: gym.Space, whose: str) -> None:
     if observation_space is not None and observation_space.shape is not None \
             and obs.shape[1:] != observation_space.shape:
         raise SLILInputError(f"{where}: trajectory {index} field 'obs' has shape {obs.shape[1:]} per step, but "
-                             f"{space_owner} observations have shape {observation_space.shape}")
+                             f"{whose} observations have shape {observation_space.shape}")
     if action_space is None:
         return
     if isinstance(action_space, gym.spaces.Discrete):
         if acts.ndim != 1 or not np.issubdtype(acts.dtype, np.integer):
             raise SLILInputError(f"{where}: trajectory {index} field 'acts' must hold integer actions for "
-                                 f"{space_owner}'s Discrete space, got dtype {acts.dtype} and shape "
+                                 f"{whose} Discrete space, got dtype {acts.dtype} and shape "
                                  f"{acts.shape[1:]} per step")
-        if acts.size and (acts.min() < action_space.start or acts.max() >= action_space.start + action_space.n):
-            raise SLILInputError(f"{where}: trajectory {index} field 'acts' holds actions outside {space_owner}'s "
-                                 f"{action_space}")
-    elif action_space.shape is not None and acts.shape[1:] != action_space.shape:
+        start, n = int(action_space.start), int(action_space.n)
+        outside = int(((acts < start) | (acts >= start + n)).sum())
+        if outside:
+            raise SLILInputError(f"{where}: trajectory {index} field 'acts' holds {outside} of {acts.size} "
+                                 f"actions outside {whose} {action_space} (integers {start} to {start + n - 1})")
+        return
+    if action_space.shape is not None and acts.shape[1:] != action_space.shape:
         raise SLILInputError(f"{where}: trajectory {index} field 'acts' has shape {acts.shape[1:]} per step, but "
-                             f"{space_owner} actions have shape {action_space.shape}")
+                             f"{whose} actions have shape {action_space.shape}")
+    if isinstance(action_space, gym.spaces.Box) and acts.size:
+        # a relative tolerance of BOUNDS_RTOL (an absolute one below |bound| = 1): float32 bounds, float64 actions
+        low, high = action_space.low.astype(np.float64), action_space.high.astype(np.float64)
+        values = acts.astype(np.float64)
+        outside = (values < low - BOUNDS_RTOL * np.maximum(1.0, np.abs(low))) \
+            | (values > high + BOUNDS_RTOL * np.maximum(1.0, np.abs(high)))
+        if outside.any():
+            raise SLILInputError(f"{where}: trajectory {index} field 'acts' has {int(outside.sum())} of "
+                                 f"{outside.size} coordinates outside {whose} action bounds "
+                                 f"[{_bounds_text(low)}, {_bounds_text(high)}]")
 
 
 def _env_spaces(where: str, env_id: str):
@@ -125,8 +148,9 @@ def validate_trajectories(trajectories: Iterable[Trajectory], where: str,
     Every trajectory must be an ``imitation`` ``Trajectory`` with numpy ``obs`` (one row more than ``acts``) and
     ``acts`` of at least one step, finite numbers in ``obs``, ``acts`` and ``rews`` (when it has rewards), the
     same per-step shapes as the first trajectory, and — when spaces are known — observations of the observation
-    space's shape and actions that fit the action space (integers in range for ``Discrete``, the shape for
-    ``Box``).
+    space's shape and actions that fit the action space (integers in range for ``Discrete``; the shape, and every
+    coordinate within the bounds up to :data:`BOUNDS_RTOL`, for ``Box``).  What a list of trajectories without an
+    env id cannot show is which task recorded them: another task's with the same shapes and bounds passes.
 
     :param trajectories: the demonstrations (any iterable; it is read once).
     :param where: names their source in messages, e.g. the file path or ``"demonstrations"``.
@@ -142,7 +166,7 @@ def validate_trajectories(trajectories: Iterable[Trajectory], where: str,
         env_obs_space, env_act_space = _env_spaces(where, env_id)
         observation_space = observation_space or env_obs_space
         action_space = action_space or env_act_space
-    space_owner = env_id or "the env's"
+    whose = f"{env_id}'s" if env_id else "the env's"
     first_obs_shape = first_act_shape = None
     for i, t in enumerate(trajectories):
         if not isinstance(t, Trajectory):
@@ -162,7 +186,7 @@ def validate_trajectories(trajectories: Iterable[Trajectory], where: str,
                                else ("acts", acts.shape[1:], first_act_shape))
             raise SLILInputError(f"{where}: trajectory {i} field '{name}' has shape {got} per step, trajectory 0 "
                                  f"has {want}")
-        _check_spaces(where, i, obs, acts, observation_space, action_space, space_owner)
+        _check_spaces(where, i, obs, acts, observation_space, action_space, whose)
     return trajectories
 
 
