@@ -33,3 +33,19 @@ class _KillAt:
 def kill_at():
     return _KillAt
 
+
+
+@pytest.fixture
+def no_unpickling(monkeypatch):
+    """Make every cloudpickle and pickle load fail: what still loads under it unpickled nothing (SB3's ``data``
+    member is cloudpickled; ``torch.load(weights_only=True)`` uses its own restricted unpickler, not these)."""
+    import pickle
+
+    import cloudpickle
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("an unpickling load was called")
+
+    monkeypatch.setattr(cloudpickle, "loads", refuse)
+    monkeypatch.setattr(pickle, "loads", refuse)
+    monkeypatch.setattr(pickle, "load", refuse)

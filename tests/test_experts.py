@@ -139,7 +139,7 @@ def test_off_policy_expert_resumes_with_its_replay_buffer(tmp_path):
     nearly empty buffer."""
     from sb3_slil.common.safe_zip import load_model
     from sb3_slil.experts.storage import expert_algorithms
-    from sb3_slil.experts.training import REPLAY_BUFFER, train_mode
+    from sb3_slil.experts.training import REPLAY_BUFFER, restore_replay_buffer, train_mode
     from sb3_slil.tasks import Task
 
     task = Task("Pendulum-v1", zoo_hyperparams="Pendulum-v1", expert_algo="sac")
@@ -150,8 +150,27 @@ def test_off_policy_expert_resumes_with_its_replay_buffer(tmp_path):
     assert (first / REPLAY_BUFFER).is_file()
     last = train_mode(task, 0, run, 300, seed=0, checkpoint_every=1000, progress_bar=False)
     model = load_model(expert_algorithms()["sac"], last / "model.zip", device="cpu")
-    model.load_replay_buffer(last / REPLAY_BUFFER)
+    assert restore_replay_buffer(model, last)
     assert model.num_timesteps == 300 and model.replay_buffer.size() == 300  # 150 carried over + 150 new
+    with np.load(last / REPLAY_BUFFER, allow_pickle=False) as arrays:  # plain arrays: nothing to unpickle
+        assert arrays["observations"].shape == model.replay_buffer.observations.shape
+
+
+def test_a_replay_buffer_file_that_does_not_fit_is_refused_by_name(tmp_path):
+    from stable_baselines3 import SAC
+
+    from sb3_slil.common.errors import SLILInputError
+    from sb3_slil.experts.training import REPLAY_BUFFER, restore_replay_buffer, save_replay_buffer
+
+    small = SAC("MlpPolicy", "Pendulum-v1", buffer_size=50, policy_kwargs={"net_arch": [8]}, learning_starts=10)
+    small.learn(20)
+    save_replay_buffer(small, tmp_path)
+    other = SAC("MlpPolicy", "Pendulum-v1", buffer_size=60, policy_kwargs={"net_arch": [8]})
+    with pytest.raises(SLILInputError, match="observations is float32 .50, 1, 3., the model's buffer holds"):
+        restore_replay_buffer(other, tmp_path)
+    (tmp_path / REPLAY_BUFFER).write_bytes(b"cut")
+    with pytest.raises(SLILInputError, match="not a readable array file"):
+        restore_replay_buffer(small, tmp_path)
 
 
 def _tiny_model(env_id, seed):

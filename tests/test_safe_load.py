@@ -64,15 +64,6 @@ def _without_description(source, target) -> Path:
     return _write_zip(target, members)
 
 
-@pytest.fixture
-def no_unpickling(monkeypatch):
-    """Make every cloudpickle load fail: what still loads under it unpickled nothing of SB3's ``data``."""
-    def refuse(*args, **kwargs):
-        raise AssertionError("cloudpickle.loads was called")
-
-    monkeypatch.setattr(cloudpickle, "loads", refuse)
-
-
 def _predictions(model, obs):
     out = []
     for deterministic in (True, False):
@@ -156,13 +147,13 @@ def test_pickle_payload_in_data_runs_only_under_the_pickled_load(tmp_path):
 
     # the danger: SB3's own load unpickles data and so runs the payload (whatever happens after that)
     try:
-        SLIL.load(tampered, device="cpu")
+        SLIL.load(tampered, device="cpu", safe=False)
     except Exception:  # noqa: BLE001 - the payload's file object is no space: the load fails after running it
         pass
     assert marker.exists(), "the payload should have shown what SB3's pickled load does"
     marker.unlink()
 
-    loaded = SLIL.load(tampered, safe=True, device="cpu")
+    loaded = SLIL.load(tampered, device="cpu")  # the default load is the safe one
     assert not marker.exists()
     _assert_same_model(model, loaded, np.zeros((4, 4), dtype=np.float32))
 
@@ -220,7 +211,7 @@ def test_undescribable_settings_save_but_refuse_a_safe_load(tmp_path):
         model.save(tmp_path / "schedule.zip")
     with pytest.raises(SLILInputError, match="cannot be loaded safely .*learning_rate"):
         SLIL.load(tmp_path / "schedule.zip", safe=True)
-    assert SLIL.load(tmp_path / "schedule.zip").learning_rate(1.0) == pytest.approx(1e-3)  # SB3's way still works
+    assert SLIL.load(tmp_path / "schedule.zip", safe=False).learning_rate(1.0) == pytest.approx(1e-3)  # SB3's way
 
 
 # -------------------------------------------------------------------------------------------------- experts
@@ -242,7 +233,7 @@ def test_bundled_expert_loads_safely_and_predicts_as_the_pickled_load(path):
 
 
 def test_load_expert_unpickles_nothing(no_unpickling):
-    with pytest.raises(AssertionError, match="cloudpickle.loads was called"):
+    with pytest.raises(AssertionError, match="an unpickling load was called"):
         TRPO.load(BUNDLED_ZIPS[0], device="cpu")  # the fixture does stop SB3's own load
     expert = load_expert("sb3_slil/Reacher2-v0")
     assert expert.n_modes == 2

@@ -74,10 +74,46 @@ def make_learner(method: str, env, demonstrations=None, n_demonstrations: Option
                  **hyperparams)
 
 
-def load_learner(method: str, path: Union[str, Path], env=None, device: Union[str, Any] = "auto", **kwargs):
+def saved_method(path: Union[str, Path]) -> Optional[str]:
+    """The method whose learner ``path`` holds, read from its plain-JSON header without unpickling anything;
+    None when the file has no header that says (a zip saved by SB3 itself, or by an older sb3_slil).
+
+    :raises SLILInputError: a file that is missing, damaged or no zip (one line naming it).
+    """
+    from sb3_slil.common.learner_zip import SETTINGS_MEMBER, read_header
+    from sb3_slil.common.safe_zip import SAFE_MEMBER, open_zip, read_description
+
+    path = Path(path)
+    if not path.exists() and path.suffix == "" and path.with_suffix(".zip").exists():
+        path = path.with_suffix(".zip")
+    with open_zip(path) as archive:
+        names = set(archive.namelist())
+    if SETTINGS_MEMBER in names:
+        return read_header(path)["method"]
+    if SAFE_MEMBER in names:
+        algorithm = read_description(path).get("algorithm")
+        by_class = {learner: name for name, (_, _, learner) in METHODS.items()}
+        return by_class.get(algorithm, f"not a learner of sb3_slil's methods (a {algorithm} model)")
+    return None
+
+
+def load_learner(method: str, path: Union[str, Path], env=None, device: Union[str, Any] = "auto",
+                 safe: bool = True, **kwargs):
     """Load what ``make_learner(method, ...).save(path)`` wrote (the learner class's ``load(path, env, device,
-    ...)``)."""
-    return _entry(method, 1).load(path, env=env, device=device, **kwargs)
+    safe, ...)``).
+
+    :param safe: rebuild from the zip's plain-JSON settings and tensor weights, unpickling nothing (the default).
+        WARNING: ``safe=False`` uses the pickled loads (SB3's, for the SB3-based learners), which run whatever code
+        a tampered file carries: only for files you made or trust.
+    :raises SLILInputError: another method's zip (naming both), a damaged file, a zip that cannot be loaded
+        safely.
+    """
+    learner_class = _entry(method, 1)
+    saved = saved_method(path)
+    if saved is not None and saved != method:
+        raise SLILInputError(f"{path}: holds a {saved!r} learner, not {method!r}" if saved in METHODS else
+                             f"{path}: {saved}, not a {method!r} learner")
+    return learner_class.load(path, env=env, device=device, safe=safe, **kwargs)
 
 
 #: method -> (module, its function ``f(env_id, hyperparams) -> (kwargs, n_envs, VecNormalize kwargs or None)``)
@@ -105,4 +141,4 @@ def env_settings(method: str, env_id: str, **hyperparams) -> Tuple[int, Optional
     return n_envs, normalize
 
 
-__all__ = ["METHODS", "env_settings", "make_learner", "load_learner"]
+__all__ = ["METHODS", "env_settings", "load_learner", "make_learner", "saved_method"]

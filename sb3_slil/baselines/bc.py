@@ -28,10 +28,10 @@ from sb3_slil.baselines.common import (
     positive_float,
     positive_int,
     read_learner_of,
-    save_learner,
 )
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.learner_zip import save_learner
 
 
 def _env_spaces(env):
@@ -175,15 +175,20 @@ class BCLearner:
                 "observation_space": self.observation_space, "action_space": self.action_space}
 
     def save(self, path: Union[str, Path]) -> None:
-        """SB3's zip format: settings in ``data``, the policy and BC's optimizer as state dicts (atomically)."""
-        save_learner(path, self._data(), {"policy": self.policy.state_dict(),
+        """A learner zip (:mod:`sb3_slil.common.learner_zip`, atomically): the settings as JSON, the policy and
+        BC's optimizer as tensors."""
+        save_learner(path, self.method, self._data(), {"policy": self.policy.state_dict(),
                                           "optimizer": self.trainer.optimizer.state_dict()})
 
     @classmethod
-    def load(cls, path: Union[str, Path], env=None, device="auto", demonstrations=None, **kwargs) -> "BCLearner":
+    def load(cls, path: Union[str, Path], env=None, device="auto", demonstrations=None, safe: bool = True,
+             **kwargs) -> "BCLearner":
         """Rebuild from ``save``'s zip: the env (default the recorded id) and demonstrations (default its bundled
-        ones, the same split from the same seed) as at construction, then the saved weights."""
-        data, params, env = read_learner_of(cls.method, path, device, env)
+        ones, the same split from the same seed) as at construction, then the saved weights.
+
+        :param safe: unpickle nothing (the default).  WARNING: ``False`` also reads zips of the pickled format
+            older sb3_slil versions wrote, which runs whatever code a tampered file carries."""
+        data, params, env = read_learner_of(cls.method, path, device, env, safe)
         settings = {k: data[k] for k in ("seed", "n_epochs", "batch_size", "learning_rate", "train_fraction",
                                           "policy_kwargs", "n_demonstrations")}
         learner = cls(env, demonstrations=demonstrations, device=device, **{**settings, **kwargs})

@@ -176,39 +176,13 @@ def imitation_logger(tensorboard_log: Optional[Union[str, Path]], verbose: int, 
     return imit_logger.configure(folder, formats)
 
 
-def save_learner(path: Union[str, Path], data: Dict[str, Any], params: Dict[str, Any]) -> None:
-    """Write a learner in SB3's zip format (``data`` as SB3 serializes it, ``params`` as state dicts), atomically:
-    a killed save leaves the old file, never a truncated one."""
-    from stable_baselines3.common.save_util import save_to_zip_file
+def read_learner_of(method: str, path: Union[str, Path], device, env=None, safe: bool = True):
+    """(data, params, env) of a ``method`` learner's zip (:mod:`sb3_slil.common.learner_zip`, unpickling nothing
+    unless ``safe=False``): refuses another method's zip, and ``env`` defaults to the env id the learner
+    recorded."""
+    from sb3_slil.common.learner_zip import read_learner
 
-    from sb3_slil.common.atomic import atomic_path
-
-    path = Path(path)
-    if path.suffix == "":
-        path = path.with_suffix(".zip")  # as SB3's save does
-    with atomic_path(path, suffix=".zip") as tmp:
-        save_to_zip_file(tmp, data=data, params=params)
-
-
-def read_learner(path: Union[str, Path], device) -> Tuple[Dict[str, Any], Dict[str, Any]]:
-    """(data, params) of a zip written by :func:`save_learner`."""
-    from stable_baselines3.common.save_util import load_from_zip_file
-
-    path = Path(path)
-    if not path.exists() and path.with_suffix(".zip").exists():
-        path = path.with_suffix(".zip")
-    if not path.is_file():
-        raise SLILInputError(f"{path}: no such learner file")
-    data, params, _ = load_from_zip_file(path, device=device)
-    if data is None or "method" not in data:
-        raise SLILInputError(f"{path}: not a sb3_slil baseline learner (no 'method' in its data)")
-    return data, params
-
-
-def read_learner_of(method: str, path: Union[str, Path], device, env=None):
-    """(data, params, env) of a ``method`` learner's zip: refuses another method's zip, and ``env`` defaults to
-    the env id the learner recorded."""
-    data, params = read_learner(path, device)
+    data, params = read_learner(path, device, safe=safe)
     if data["method"] != method:
         raise SLILInputError(f"{path}: a {data['method']!r} learner, not {method!r}")
     env = env if env is not None else data["env_id"]
@@ -264,5 +238,5 @@ def expert_pairs(trajectories: Sequence) -> Tuple[np.ndarray, np.ndarray]:
 __all__ = ["check_seed", "env_id_of", "expert_pairs", "find_normalize", "imitation_logger",
            "install_beneath_normalize", "load_demonstrations", "make_env", "non_negative_int", "positive_float",
            "positive_int", "ppo_settings",
-           "read_learner", "read_learner_of", "save_learner", "slil_only_keys", "StateActionRewardVecWrapper",
+           "read_learner_of", "slil_only_keys", "StateActionRewardVecWrapper",
            "task_config"]

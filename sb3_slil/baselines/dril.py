@@ -60,6 +60,7 @@ from sb3_slil.baselines.common import (
 from sb3_slil.common.ensemble import StackedPolicies, member_network
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.safe_zip import SafeSaveLoad
 from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
 SelfDRIL = TypeVar("SelfDRIL", bound="DRIL")
@@ -198,7 +199,7 @@ class VecDRILReward(StateActionRewardVecWrapper):
         return self.reward_fn(obs, actions)  # C_U at (s_t, a_t)
 
 
-class DRIL(PPO):
+class DRIL(SafeSaveLoad, PPO):
     """PPO on DRIL's clipped disagreement reward, with a BC step after every PPO minibatch step.
 
     :param policy: as PPO (``"MlpPolicy"``, ...).
@@ -229,25 +230,37 @@ class DRIL(PPO):
                  allow_other_env: bool = False, _init_setup_model: bool = True, **ppo_kwargs):
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)
         self.demonstrations = demonstrations
-        self.n_demonstrations = None if n_demonstrations is None else positive_int(n_demonstrations,
-                                                                                     "n_demonstrations")
-        self.n_ensemble = positive_int(n_ensemble, "n_ensemble")
-        self.ensemble_epochs = positive_int(ensemble_epochs, "ensemble_epochs")
-        self.ensemble_lr = positive_float(ensemble_lr, "ensemble_lr")
-        self.ensemble_batch_size = positive_int(ensemble_batch_size, "ensemble_batch_size")
+        self.n_demonstrations, self.n_ensemble = n_demonstrations, n_ensemble
+        self.ensemble_epochs = ensemble_epochs
+        self.ensemble_lr, self.ensemble_batch_size, self.quantile = ensemble_lr, ensemble_batch_size, quantile
+        self.continuous_cost, self.bc_coef, self.bc_batch_size = continuous_cost, bc_coef, bc_batch_size
+        self.allow_other_env = allow_other_env
+        #: C_U's clipping bound (its `quantile` on the expert pairs), set once the ensemble is trained
+        self.cost_threshold: Optional[float] = None
+        self._check_settings()
+        if _init_setup_model:
+            self._setup_model()
+
+    def _check_settings(self) -> None:
+        """Check (and normalize) DRIL's own settings: at construction, and again for a loaded model."""
+        self.n_demonstrations = None if self.n_demonstrations is None else positive_int(self.n_demonstrations,
+                                                                                          "n_demonstrations")
+        self.n_ensemble = positive_int(self.n_ensemble, "n_ensemble")
+        self.ensemble_epochs = positive_int(self.ensemble_epochs, "ensemble_epochs")
+        self.ensemble_lr = positive_float(self.ensemble_lr, "ensemble_lr")
+        self.ensemble_batch_size = positive_int(self.ensemble_batch_size, "ensemble_batch_size")
+        quantile, bc_coef = self.quantile, self.bc_coef
         if isinstance(quantile, bool) or not isinstance(quantile, (int, float)) or not 0 < quantile < 1:
             raise SLILInputError(f"quantile must be a number strictly between 0 and 1, got {quantile!r}")
         self.quantile = float(quantile)
-        self.continuous_cost = continuous_cost
         if isinstance(bc_coef, bool) or not isinstance(bc_coef, (int, float)) or not 0 <= bc_coef < float("inf"):
             raise SLILInputError(f"bc_coef must be a finite number >= 0, got {bc_coef!r}")
         self.bc_coef = float(bc_coef)
-        self.bc_batch_size = positive_int(bc_batch_size, "bc_batch_size")
-        self.allow_other_env = bool(allow_other_env)
-        #: C_U's clipping bound (its `quantile` on the expert pairs), set once the ensemble is trained
-        self.cost_threshold: Optional[float] = None
-        if _init_setup_model:
-            self._setup_model()
+        self.bc_batch_size = positive_int(self.bc_batch_size, "bc_batch_size")
+        if self.cost_threshold is not None and (isinstance(self.cost_threshold, bool) or not isinstance(
+                self.cost_threshold, (int, float)) or not np.isfinite(self.cost_threshold)):
+            raise SLILInputError(f"cost_threshold must be a finite number or None, got {self.cost_threshold!r}")
+        self.allow_other_env = bool(self.allow_other_env)
 
     # ------------------------------------------------------------------------------------------------- set-up
     def _setup_model(self) -> None:

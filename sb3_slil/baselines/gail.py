@@ -38,10 +38,10 @@ from sb3_slil.baselines.common import (
     positive_int,
     ppo_settings,
     read_learner_of,
-    save_learner,
 )
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.learner_zip import save_learner
 
 
 class GAILLearner:
@@ -175,8 +175,9 @@ class GAILLearner:
         return self.gen_algo.get_vec_normalize_env()
 
     def save(self, path: Union[str, Path]) -> None:
-        """SB3's zip format: settings and VecNormalize statistics in ``data``; generator, its optimizer,
-        discriminator (with its input statistics) and its optimizer as state dicts (atomically)."""
+        """A learner zip (:mod:`sb3_slil.common.learner_zip`, atomically): settings and VecNormalize statistics
+        as JSON; generator, its optimizer, discriminator (with its input statistics) and its optimizer as
+        tensors."""
         data: Dict[str, Any] = {
             "method": self.method, "env_id": self.env_id, "seed": self.seed,
             "n_demonstrations": self.n_demonstrations, "demo_batch_size": self.demo_batch_size,
@@ -193,13 +194,17 @@ class GAILLearner:
                   "policy.optimizer": self.gen_algo.policy.optimizer.state_dict(),
                   "reward_net": self.reward_net.state_dict(),
                   "disc_optimizer": self.trainer._disc_opt.state_dict()}
-        save_learner(path, data, params)
+        save_learner(path, self.method, data, params)
 
     @classmethod
-    def load(cls, path: Union[str, Path], env=None, device="auto", demonstrations=None, **kwargs) -> "GAILLearner":
+    def load(cls, path: Union[str, Path], env=None, device="auto", demonstrations=None, safe: bool = True,
+             **kwargs) -> "GAILLearner":
         """Rebuild from ``save``'s zip (env default: the recorded id; demonstrations default: its bundled ones),
-        then restore the weights, optimizers and VecNormalize statistics."""
-        data, params, env = read_learner_of(cls.method, path, device, env)
+        then restore the weights, optimizers and VecNormalize statistics.
+
+        :param safe: unpickle nothing (the default).  WARNING: ``False`` also reads zips of the pickled format
+            older sb3_slil versions wrote, which runs whatever code a tampered file carries."""
+        data, params, env = read_learner_of(cls.method, path, device, env, safe)
         settings = {k: data[k] for k in ("seed", "n_demonstrations", "demo_batch_size", "n_disc_updates_per_round",
                                           "gen_replay_buffer_capacity", "disc_lr")}
         settings["gen_train_timesteps"] = data.get("gen_train_timesteps")  # absent from zips saved before it

@@ -121,10 +121,10 @@ from sb3_slil.baselines.common import (
     positive_float,
     positive_int,
     read_learner_of,
-    save_learner,
 )
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.learner_zip import save_learner
 
 #: floor of the standard deviations that standardize the models' inputs
 STD_FLOOR = 1e-3
@@ -628,7 +628,8 @@ class GPRIL:
         self.replay.load(path)
 
     def save(self, path: Union[str, Path]) -> None:
-        """SB3's zip format (atomically): settings, ``num_timesteps`` and the round count in ``data``; the policy,
+        """A learner zip (:mod:`sb3_slil.common.learner_zip`, atomically): settings, ``num_timesteps`` and the
+        round count as JSON; the policy,
         the state flow, the action model and both optimizers as state dicts.  The replay buffer is not in it
         (:meth:`save_replay_buffer`)."""
         data = {"method": self.method, "env_id": self.env_id, **{k: getattr(self, k) for k in self._SETTINGS},
@@ -642,13 +643,17 @@ class GPRIL:
                   "predecessor_statistics": {k: getattr(self.predecessor, k)
                                              for k in ("obs_mean", "obs_std", "act_mean", "act_std")},
                   "predecessor.optimizer": self.predecessor_optimizer.state_dict()}
-        save_learner(path, data, params)
+        save_learner(path, self.method, data, params)
 
     @classmethod
-    def load(cls, path: Union[str, Path], env=None, device="auto", demonstrations=None, **kwargs) -> "GPRIL":
+    def load(cls, path: Union[str, Path], env=None, device="auto", demonstrations=None, safe: bool = True,
+             **kwargs) -> "GPRIL":
         """Rebuild from ``save``'s zip (env default: the recorded id; demonstrations default: its bundled ones),
-        then restore the weights, the optimizers and ``num_timesteps``; ``kwargs`` override the saved settings."""
-        data, params, env = read_learner_of(cls.method, path, device, env)
+        then restore the weights, the optimizers and ``num_timesteps``; ``kwargs`` override the saved settings.
+
+        :param safe: unpickle nothing (the default).  WARNING: ``False`` also reads zips of the pickled format
+            older sb3_slil versions wrote, which runs whatever code a tampered file carries."""
+        data, params, env = read_learner_of(cls.method, path, device, env, safe)
         settings = {k: data[k] for k in cls._SETTINGS if k in data}
         learner = build(env, demonstrations=demonstrations, device=device, **{**settings, **kwargs})
         learner.policy.load_state_dict(params["policy"])

@@ -125,8 +125,12 @@ class KDESLIL(SLIL):
     def __init__(self, policy, env, kde_bandwidth: float = 0.5, _init_setup_model: bool = True, **slil_kwargs):
         if slil_kwargs.get("flow") is not None:
             raise SLILInputError("kde fits its own density on the demonstrations: flow= is not taken")
-        self.kde_bandwidth = positive_float(kde_bandwidth, "kde_bandwidth")
+        self.kde_bandwidth = kde_bandwidth
         super().__init__(policy, env, _init_setup_model=_init_setup_model, **slil_kwargs)
+
+    def _check_settings(self) -> None:
+        super()._check_settings()
+        self.kde_bandwidth = positive_float(self.kde_bandwidth, "kde_bandwidth")
 
     def _install_reward(self, env, flow: Any) -> None:
         # SLIL calls this after loading and checking the demonstrations (self._expert_obs), with flow = the env id

@@ -48,6 +48,7 @@ from sb3_slil.baselines.common import (
 )
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.safe_zip import SafeSaveLoad
 
 
 def _features(obs: np.ndarray, acts: Optional[np.ndarray], action_space) -> np.ndarray:
@@ -185,15 +186,21 @@ class _PWILSetup:
                  allow_other_env: bool = False, _init_setup_model: bool = True, **algo_kwargs):
         super().__init__(policy, env, _init_setup_model=False, **algo_kwargs)
         self.demonstrations = demonstrations
-        self.n_demonstrations = None if n_demonstrations is None else positive_int(n_demonstrations,
-                                                                                     "n_demonstrations")
-        self.use_actions = bool(use_actions)
-        self.alpha, self.beta = positive_float(alpha, "alpha"), positive_float(beta, "beta")
-        self.horizon = None if horizon is None else positive_int(horizon, "horizon")
-        self.subsample = positive_int(subsample, "subsample")
-        self.allow_other_env = bool(allow_other_env)
+        self.n_demonstrations, self.use_actions, self.alpha, self.beta = n_demonstrations, use_actions, alpha, beta
+        self.horizon, self.subsample, self.allow_other_env = horizon, subsample, allow_other_env
+        self._check_settings()
         if _init_setup_model:
             self._setup_model()
+
+    def _check_settings(self) -> None:
+        """Check (and normalize) PWIL's own settings: at construction, and again for a loaded model."""
+        self.n_demonstrations = None if self.n_demonstrations is None else positive_int(self.n_demonstrations,
+                                                                                          "n_demonstrations")
+        self.use_actions = bool(self.use_actions)
+        self.alpha, self.beta = positive_float(self.alpha, "alpha"), positive_float(self.beta, "beta")
+        self.horizon = None if self.horizon is None else positive_int(self.horizon, "horizon")
+        self.subsample = positive_int(self.subsample, "subsample")
+        self.allow_other_env = bool(self.allow_other_env)
 
     def _setup_model(self) -> None:
         super()._setup_model()
@@ -245,12 +252,12 @@ class _PWILSetup:
         return [*super()._excluded_save_params(), "demonstrations", "reward_wrapper"]
 
 
-class PWILPPO(_PWILSetup, PPO):
+class PWILPPO(SafeSaveLoad, _PWILSetup, PPO):
     """PPO on PWIL's reward (``pwil_ppo``: our comparison setting, SLIL's PPO settings; not the paper's learner).
     Arguments: those of :class:`_PWILSetup`, then PPO's."""
 
 
-class PWILSAC(_PWILSetup, SAC):
+class PWILSAC(SafeSaveLoad, _PWILSetup, SAC):
     """SAC on PWIL's reward (``pwil``: the stand-in for the paper's D4PG; Box actions only).
 
     As the paper's reference code does for D4PG, the replay buffer starts with ``expert_transitions`` expert
@@ -268,8 +275,12 @@ class PWILSAC(_PWILSetup, SAC):
     """
 
     def __init__(self, policy, env, expert_transitions: int = 50_000, **kwargs):
-        self.expert_transitions = non_negative_int(expert_transitions, "expert_transitions")
+        self.expert_transitions = expert_transitions
         super().__init__(policy, env, **kwargs)
+
+    def _check_settings(self) -> None:
+        super()._check_settings()
+        self.expert_transitions = non_negative_int(self.expert_transitions, "expert_transitions")
 
     def _after_setup(self, trajectories: List) -> None:
         if self.expert_transitions == 0:

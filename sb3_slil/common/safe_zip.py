@@ -28,14 +28,16 @@ it (its own size, Box elements); network widths and buffer sizes are the file's 
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import math
 import pickle
 import warnings
 import zipfile
+import zlib
 from pathlib import Path
-from typing import Any, Dict, Iterable, List, Optional, Type, Union
+from typing import Any, Dict, Iterable, Iterator, List, Optional, Type, Union
 
 import numpy as np
 import torch as th
@@ -98,7 +100,7 @@ def policy_classes() -> Dict[str, type]:
     return {_qualname(c): c for c in aliases}
 
 
-def _policy_kwarg_classes() -> Dict[str, Dict[str, type]]:
+def policy_kwarg_classes() -> Dict[str, Dict[str, type]]:
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
     nn = th.nn
@@ -158,15 +160,62 @@ def _plain(value: Any, where: str) -> Any:
     raise Undescribable(f"{where} is a {type(value).__name__} ({value!r:.60})")
 
 
-def _constant_schedule(value: Any) -> Optional[float]:
-    """The value of a constant SB3 schedule, None for anything else."""
-    from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule
+def _closure_value(function: Any, qualname: str, module: str, variable: str) -> Optional[float]:
+    """The number that ``function``, a closure made by ``module.qualname``, holds in its ``variable`` (None if
+    it is not such a closure).  RL-Zoo hands SB3 such closures for the hyperparameters its YAML gives as numbers
+    (SB3's ``constant_fn``) or as ``"lin_<value>"`` (its own ``linear_schedule``)."""
+    code = getattr(function, "__code__", None)
+    if code is None or getattr(function, "__module__", None) != module \
+            or getattr(function, "__qualname__", None) != qualname or variable not in code.co_freevars:
+        return None
+    value = function.__closure__[code.co_freevars.index(variable)].cell_contents
+    return float(value) if isinstance(value, (int, float, np.number)) and not isinstance(value, bool) else None
+
+
+def describe_schedule(value: Any) -> Optional[Dict[str, float]]:
+    """An SB3 schedule as plain JSON, or None for one that is not constant or linear.
+
+    ``{"schedule": "constant", "value": v}`` for SB3's ``ConstantSchedule`` and ``constant_fn``;
+    ``{"schedule": "linear", "start": a, "end": b, "end_fraction": f}`` for SB3's ``LinearSchedule`` and RL-Zoo's
+    ``linear_schedule(v)`` (which is ``LinearSchedule(v, 0, 1)``).
+    """
+    from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 
     if isinstance(value, FloatSchedule):
         value = value.value_schedule
     if isinstance(value, ConstantSchedule):
-        return float(value.val)
+        return {"schedule": "constant", "value": float(value.val)}
+    if isinstance(value, LinearSchedule):
+        return {"schedule": "linear", "start": float(value.start), "end": float(value.end),
+                "end_fraction": float(value.end_fraction)}
+    constant = _closure_value(value, "constant_fn.<locals>.func", "stable_baselines3.common.utils", "val")
+    if constant is not None:
+        return {"schedule": "constant", "value": constant}
+    start = _closure_value(value, "linear_schedule.<locals>.func", "rl_zoo3.utils", "initial_value_")
+    if start is not None:
+        return {"schedule": "linear", "start": start, "end": 0.0, "end_fraction": 1.0}
     return None
+
+
+def build_schedule(description: Any, where: str):
+    """The schedule a :func:`describe_schedule` dict names (a float for a constant one: ``_setup_model`` wraps
+    it), checked field by field."""
+    from stable_baselines3.common.utils import LinearSchedule
+
+    if not isinstance(description, dict) or description.get("schedule") not in ("constant", "linear"):
+        raise SLILInputError(f"{where}: not a constant or linear schedule")
+    names = ("value",) if description["schedule"] == "constant" else ("start", "end", "end_fraction")
+    numbers = []
+    for name in names:
+        value = description.get(name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise SLILInputError(f"{where}: {name} must be a finite number, got {value!r:.40}")
+        numbers.append(float(value))
+    if description["schedule"] == "constant":
+        return numbers[0]
+    if not 0 < numbers[2] <= 1:
+        raise SLILInputError(f"{where}: end_fraction must be in (0, 1], got {numbers[2]}")
+    return LinearSchedule(*numbers)
 
 
 # --------------------------------------------------------------------------------------------------- spaces
@@ -257,7 +306,7 @@ def describe_model(model, exclude: Optional[Iterable[str]] = None,
     policy_name = _qualname(model.policy_class)
     if policy_name not in policy_classes():
         raise Undescribable(f"policy {policy_name} is not one of {', '.join(sorted(policy_classes()))}")
-    kwargs, kwarg_classes, allowed = {}, {}, _policy_kwarg_classes()
+    kwargs, kwarg_classes, allowed = {}, {}, policy_kwarg_classes()
     for key, value in dict(data.get("policy_kwargs") or {}).items():
         if key == "device":
             continue  # SB3's load drops it too: the loading call says where the model runs
@@ -269,6 +318,7 @@ def describe_model(model, exclude: Optional[Iterable[str]] = None,
         else:
             kwargs[key] = _plain(value, f"policy_kwargs[{key!r}]")
     attributes, attribute_classes, class_lists = {}, {}, _attribute_classes()
+    schedules: Dict[str, Dict[str, float]] = {}
     for name, value in data.items():
         if name in OWN_FIELDS or name in RUNTIME_STATE or name in DERIVED:
             continue
@@ -279,10 +329,14 @@ def describe_model(model, exclude: Optional[Iterable[str]] = None,
             attribute_classes[name] = qualified
             continue
         if callable(value):
-            constant = _constant_schedule(value)
-            if constant is None:
-                raise Undescribable(f"attribute {name} is a schedule that is not constant ({value!r:.60})")
-            attributes[name] = constant  # _setup_model wraps it into the same constant schedule again
+            schedule = describe_schedule(value)
+            if schedule is None:
+                raise Undescribable(f"attribute {name} is a schedule that is neither constant nor linear "
+                                    f"({value!r:.60})")
+            if schedule["schedule"] == "constant":
+                attributes[name] = schedule["value"]  # _setup_model wraps it into the same constant schedule
+            else:
+                schedules[name] = schedule
             continue
         if name == "train_freq":
             value = _encode_train_freq(value)
@@ -296,7 +350,7 @@ def describe_model(model, exclude: Optional[Iterable[str]] = None,
         "policy_class": policy_name, "policy_kwargs": kwargs, "policy_kwargs_classes": kwarg_classes,
         "observation_space": describe_space(model.observation_space, "observation_space"),
         "action_space": describe_space(model.action_space, "action_space"),
-        "attributes": attributes, "attribute_classes": attribute_classes,
+        "attributes": attributes, "attribute_classes": attribute_classes, "schedules": schedules,
         "state_dicts": list(state_dicts), "torch_variables": list(torch_variables),
     }
 
@@ -356,18 +410,57 @@ def _zip_name(path: PathOrFile) -> PathOrFile:
     return path
 
 
+def _ends_with_its_directory(path: PathOrFile) -> bool:
+    """Whether the file ends where its zip end record (and that record's comment) ends.  A zip cut short loses
+    that record; zipfile then searches backwards and may find the record of a zip stored *inside* it (SB3's
+    ``.pth`` members are zips), opening a cut file as if it were whole."""
+    if isinstance(path, (str, Path)):
+        with open(path, "rb") as f:
+            f.seek(0, io.SEEK_END)
+            size = f.tell()
+            f.seek(max(0, size - (1 << 16) - 22))
+            tail = f.read()
+    else:
+        position = path.tell()
+        path.seek(0, io.SEEK_END)
+        size = path.tell()
+        path.seek(max(0, size - (1 << 16) - 22))
+        tail = path.read()
+        path.seek(position)
+    at = tail.rfind(b"PK\x05\x06")
+    while at >= 0:
+        if at + 22 <= len(tail) and at + 22 + int.from_bytes(tail[at + 20:at + 22], "little") == len(tail):
+            return True
+        at = tail.rfind(b"PK\x05\x06", 0, at)
+    return False
+
+
+@contextlib.contextmanager
+def open_zip(path: PathOrFile) -> Iterator[zipfile.ZipFile]:
+    """``zipfile.ZipFile(path)``, where a missing file, and a damaged one (cut short, corrupt) met while opening
+    or reading it, raise one line naming the file instead of zipfile's or zlib's own error."""
+    if isinstance(path, (str, Path)) and not Path(path).is_file():
+        raise SLILInputError(f"{path}: no such file")
+    if not _ends_with_its_directory(path):
+        raise SLILInputError(f"{path}: the file is damaged (cut short or corrupt) or not a zip file (no zip end "
+                             f"record at its end)")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            yield archive
+    except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
+        raise SLILInputError(f"{path}: the file is damaged (cut short or corrupt) or not a zip file "
+                             f"({exc!s:.80})") from None
+
+
 def read_description(path: PathOrFile) -> Dict[str, Any]:
     """The checked header of ``path``'s :data:`SAFE_MEMBER` (the rest is checked as the model is built)."""
     path = _zip_name(path)
-    try:
-        with zipfile.ZipFile(path) as archive:
-            if SAFE_MEMBER not in archive.namelist():
-                raise MissingDescription(path)
-            if archive.getinfo(SAFE_MEMBER).file_size > MAX_DESCRIPTION_BYTES:
-                raise SLILInputError(f"{path}: {SAFE_MEMBER} is larger than {MAX_DESCRIPTION_BYTES} bytes")
-            text = archive.read(SAFE_MEMBER)
-    except zipfile.BadZipFile:
-        raise SLILInputError(f"{path}: not a zip file") from None
+    with open_zip(path) as archive:
+        if SAFE_MEMBER not in archive.namelist():
+            raise MissingDescription(path)
+        if archive.getinfo(SAFE_MEMBER).file_size > MAX_DESCRIPTION_BYTES:
+            raise SLILInputError(f"{path}: {SAFE_MEMBER} is larger than {MAX_DESCRIPTION_BYTES} bytes")
+        text = archive.read(SAFE_MEMBER)
     try:
         description = json.loads(text)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -390,6 +483,11 @@ def _field(description: Dict[str, Any], name: str, kind: type, path) -> Any:
     return value
 
 
+def _field_or_empty(description: Dict[str, Any], name: str, path) -> Dict[str, Any]:
+    """An optional object field (absent from zips written before it was added)."""
+    return {} if name not in description else _field(description, name, dict, path)
+
+
 def _classes(description: Dict[str, Any], name: str, allowed: Dict[str, Dict[str, type]], path) -> Dict[str, type]:
     out = {}
     for key, qualified in _field(description, name, dict, path).items():
@@ -402,7 +500,7 @@ def _classes(description: Dict[str, Any], name: str, allowed: Dict[str, Dict[str
 def _read_tensors(path, names: List[str], device) -> Dict[str, Any]:
     """``name -> torch.load(name.pth, weights_only=True)``: tensors and plain containers only, no code."""
     out = {}
-    with zipfile.ZipFile(path) as archive:
+    with open_zip(path) as archive:
         members = set(archive.namelist())
         for name in names:
             member = f"{name}.pth"
@@ -417,7 +515,7 @@ def _read_tensors(path, names: List[str], device) -> Dict[str, Any]:
 
 
 def load_model(cls: Type, path: PathOrFile, env=None, device: Union[th.device, str] = "auto",
-               force_reset: bool = True, **kwargs):
+               force_reset: bool = True, custom_objects: Optional[Dict[str, Any]] = None, **kwargs):
     """Rebuild a ``cls`` model from ``path``'s plain-JSON description and weights, unpickling nothing.
 
     The steps are those of SB3's ``BaseAlgorithm.load``, with the description in place of ``data``.
@@ -427,6 +525,8 @@ def load_model(cls: Type, path: PathOrFile, env=None, device: Union[th.device, s
     :param env: as SB3's ``load``: checked against the described spaces; None for prediction only.
     :param device: where the model runs.
     :param force_reset: as SB3's ``load``.
+    :param custom_objects: as SB3's ``load``: saved attributes replaced by these values (``lr_schedule``, which
+        ``_setup_model`` derives, is skipped).
     :param kwargs: attributes to set on the model before it is set up (as SB3's ``load``), e.g. SLIL's
         ``demonstrations=`` and ``flow=``.
     :raises SLILInputError: one line naming the file and what is wrong with it.
@@ -446,15 +546,18 @@ def load_model(cls: Type, path: PathOrFile, env=None, device: Union[th.device, s
         raise SLILInputError(f"{path}: policy {policy_name!r:.80} is not one of "
                              f"{', '.join(sorted(policy_classes()))}")
     policy_kwargs = dict(_field(description, "policy_kwargs", dict, path))
-    policy_kwargs.update(_classes(description, "policy_kwargs_classes", _policy_kwarg_classes(), path))
+    policy_kwargs.update(_classes(description, "policy_kwargs_classes", policy_kwarg_classes(), path))
     if "policy_kwargs" in kwargs and kwargs["policy_kwargs"] != policy_kwargs:
         raise SLILInputError(f"{path}: policy_kwargs={kwargs['policy_kwargs']} differ from the saved "
                              f"{policy_kwargs}")
     data: Dict[str, Any] = dict(_field(description, "attributes", dict, path))
     data.update(_classes(description, "attribute_classes", _attribute_classes(), path))
+    for name, schedule in _field_or_empty(description, "schedules", path).items():
+        data[name] = build_schedule(schedule, f"{path}: schedule {name}")
     if "train_freq" in data:
         data["train_freq"] = _decode_train_freq(data["train_freq"], path)
     data["policy_kwargs"] = policy_kwargs
+    data.update({k: v for k, v in (custom_objects or {}).items() if k not in DERIVED})
     data["observation_space"] = build_space(description.get("observation_space"), f"{path}: observation_space")
     data["action_space"] = build_space(description.get("action_space"), f"{path}: action_space")
     state_dicts = _field(description, "state_dicts", list, path)
@@ -479,6 +582,10 @@ def load_model(cls: Type, path: PathOrFile, env=None, device: Union[th.device, s
         data["_last_obs"] = None  # as SB3's load: the env is reset before training
     model.__dict__.update(data)
     model.__dict__.update(kwargs)
+    try:
+        check_settings(model)
+    except SLILInputError as exc:
+        raise SLILInputError(f"{path}: {exc}") from None
     try:
         model._setup_model()
     except (TypeError, ValueError, AssertionError) as exc:
@@ -506,3 +613,42 @@ def load_model(cls: Type, path: PathOrFile, env=None, device: Union[th.device, s
     if model.use_sde:
         model.policy.reset_noise()
     return model
+
+
+def check_settings(model) -> None:
+    """Run ``model._check_settings()`` where its class has one: the argument checks its constructor runs, for a
+    model whose attributes came from a file (neither SB3's ``load`` nor :func:`load_model` calls ``__init__``)."""
+    check = getattr(model, "_check_settings", None)
+    if check is not None:
+        check()
+
+
+class SafeSaveLoad:
+    """For an SB3 algorithm class (listed before the algorithm among its bases): ``save`` writes the plain-JSON
+    description too (:func:`save_model`), and ``load`` rebuilds from it, unpickling nothing, unless told
+    ``safe=False``.  Both loads put the settings through the class's ``_check_settings``, as its constructor does.
+    """
+
+    def save(self, path, exclude: Optional[Iterable[str]] = None, include: Optional[Iterable[str]] = None) -> None:
+        """SB3's zip plus the plain-JSON description, written in one atomic replace."""
+        save_model(self, path, exclude, include, save=super().save)
+
+    @classmethod
+    def load(cls, path, env=None, device: Union[th.device, str] = "auto", custom_objects=None,
+             print_system_info: bool = False, force_reset: bool = True, safe: bool = True, **kwargs):
+        """Rebuild a saved model from its zip's plain-JSON description and weights (:func:`load_model`).
+
+        :param safe: ``True`` (the default) unpickles nothing and refuses, in one line, a zip without a
+            description.  WARNING: ``safe=False`` is SB3's own load, which unpickles the zip's ``data`` member and
+            so runs whatever code a tampered file carries: only for files you made or trust.
+        :param custom_objects: as SB3's ``load``: saved attributes to replace (RL-Zoo's ``enjoy`` passes some).
+        :param print_system_info: as SB3's ``load`` (pickled load only).
+        :param kwargs: attributes set before the model is set up (as SB3's ``load``), e.g. ``demonstrations=``.
+        """
+        if safe:
+            return load_model(cls, path, env=env, device=device, force_reset=force_reset,
+                              custom_objects=custom_objects, **kwargs)
+        model = super().load(path, env=env, device=device, custom_objects=custom_objects,
+                             print_system_info=print_system_info, force_reset=force_reset, **kwargs)
+        check_settings(model)
+        return model

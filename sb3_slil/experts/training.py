@@ -15,11 +15,12 @@ from pathlib import Path
 from typing import Any, Callable, Dict, Optional, Tuple
 
 import gymnasium as gym
+import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from sb3_slil.common.atomic import copy_atomic, write_text_atomic
+from sb3_slil.common.atomic import atomic_path, copy_atomic, write_text_atomic
 from sb3_slil.common.paths import cache_dir, slug
 from sb3_slil.common.safe_zip import load_model, save_model
 from sb3_slil.common.zoo_config import zoo_config, zoo_hyperparams_file
@@ -33,9 +34,13 @@ from sb3_slil.experts.storage import (
 )
 from sb3_slil.tasks import Task, get_task
 
-#: an off-policy run's replay buffer, beside its model in each checkpoint (our own cache file, so pickled as SB3
-#: pickles it; it is never bundled)
-REPLAY_BUFFER = "replay_buffer.pkl"
+#: an off-policy run's replay buffer, beside its model in each checkpoint: its arrays in an ``.npz``, read back
+#: with ``allow_pickle=False`` (SB3's own ``save_replay_buffer`` pickles the buffer, and a cache folder that a
+#: cluster shares is no place to unpickle from)
+REPLAY_BUFFER = "replay_buffer.npz"
+#: the arrays of SB3's ``ReplayBuffer`` that hold its transitions (``next_observations`` is None when the buffer
+#: optimizes memory)
+_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 
 
 def expert_config(task: Task) -> Tuple[Dict[str, Any], int, Dict[str, Any] | None, int]:
@@ -159,19 +164,60 @@ def _replay_buffer_file(model) -> Optional[str]:
 
 
 def save_replay_buffer(model, checkpoint: Path) -> None:
-    """Write a model's replay buffer into its checkpoint folder (nothing for a learner without one)."""
+    """Write a model's replay buffer into its checkpoint folder as plain arrays (nothing for a learner without
+    one)."""
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
     name = _replay_buffer_file(model)
-    if name is not None:
-        model.save_replay_buffer(Path(checkpoint) / name)
+    if name is None:
+        return
+    path = Path(checkpoint) / name
+    if not isinstance(model, OffPolicyAlgorithm):
+        model.save_replay_buffer(path)  # a learner's own buffer (GPRIL's), already plain arrays
+        return
+    buffer = model.replay_buffer
+    arrays = {key: getattr(buffer, key) for key in _BUFFER_ARRAYS if getattr(buffer, key, None) is not None}
+    with atomic_path(path, suffix=".npz") as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, pos=buffer.pos, full=buffer.full, **arrays)
 
 
 def restore_replay_buffer(model, checkpoint: Path) -> bool:
-    """Load a model's replay buffer from its checkpoint folder; whether there was one.  Without it a resumed SAC
-    would go on learning from a handful of fresh transitions."""
+    """Load a model's replay buffer from its checkpoint folder, unpickling nothing; whether there was one.
+    Without it a resumed SAC would go on learning from a handful of fresh transitions.
+
+    :raises SLILInputError: a buffer file whose arrays do not fit the model's buffer (naming the array).
+    """
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+    from sb3_slil.common.errors import SLILInputError
+
     name = _replay_buffer_file(model)
-    if name is None or not (Path(checkpoint) / name).is_file():
+    path = Path(checkpoint) / str(name)
+    if name is None or not path.is_file():
         return False
-    model.load_replay_buffer(Path(checkpoint) / name)
+    if not isinstance(model, OffPolicyAlgorithm):
+        model.load_replay_buffer(path)
+        return True
+    buffer = model.replay_buffer
+    try:
+        with np.load(path, allow_pickle=False) as saved:
+            for key in _BUFFER_ARRAYS:
+                own = getattr(buffer, key, None)
+                if own is None:
+                    continue
+                if key not in saved or saved[key].shape != own.shape or saved[key].dtype != own.dtype:
+                    found = "missing" if key not in saved else f"{saved[key].dtype} {saved[key].shape}"
+                    raise SLILInputError(f"replay buffer {path}: {key} is {found}, the model's buffer holds "
+                                         f"{own.dtype} {own.shape}")
+                own[...] = saved[key]
+            buffer.pos, buffer.full = int(saved["pos"]), bool(saved["full"])
+    except SLILInputError:
+        raise
+    except (ValueError, OSError, KeyError) as exc:  # a cut or foreign file (allow_pickle=False refuses objects)
+        raise SLILInputError(f"replay buffer {path}: not a readable array file ({exc!s:.120})") from None
+    if not 0 <= buffer.pos < buffer.buffer_size:
+        raise SLILInputError(f"replay buffer {path}: pos {buffer.pos} is outside the buffer")
     return True
 
 
@@ -197,7 +243,7 @@ def train_mode(task: Task, mode_index: int, run: ModeRun, n_timesteps: int, seed
     else:
         if normalize_kwargs is not None:
             restore_vecnormalize(latest / "vecnormalize.npz", venv)
-        model = algo.load(latest / "model.zip", env=venv, device="cpu")
+        model = load_model(algo, latest / "model.zip", env=venv, device="cpu")  # unpickles nothing
         restore_replay_buffer(model, latest)
         print(f"resuming {task.env_id} mode {mode_index} from {latest} ({model.num_timesteps} steps done)")
     remaining = n_timesteps - model.num_timesteps

@@ -34,7 +34,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from sb3_slil.common.env_ids import check_same_env, env_id_of
 from sb3_slil.common.errors import SLILInputError
-from sb3_slil.common.safe_zip import load_model, save_model
+from sb3_slil.common.safe_zip import SafeSaveLoad
 from sb3_slil.rewards import DEFAULT_REWARD, check_reward_mode
 from sb3_slil.slil.buffers import DeferredRewardRolloutBuffer
 from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
@@ -69,7 +69,7 @@ def _evaluate_critic_on_first(policy: ActorCriticPolicy, obs: th.Tensor, actions
     return policy.value_net(latent_vf), distribution.log_prob(actions), distribution.entropy()
 
 
-class SLIL(PPO):
+class SLIL(SafeSaveLoad, PPO):
     """PPO with a behaviour-cloning term every iteration and the density reward every ``lambda_gate``-th.
 
     :param policy: as PPO (``"MlpPolicy"``, ...).
@@ -112,23 +112,33 @@ class SLIL(PPO):
                  **ppo_kwargs):
         ppo_kwargs.setdefault("rollout_buffer_class", DeferredRewardRolloutBuffer)
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)
-        self.lambda_gate = _positive_int(lambda_gate, "lambda_gate")
-        self.bc_batch_size = _positive_int(bc_batch_size, "bc_batch_size")
-        self.bc_steps = None if bc_steps is None else _positive_int(bc_steps, "bc_steps")
-        self.n_demonstrations = None if n_demonstrations is None else _positive_int(n_demonstrations,
-                                                                                      "n_demonstrations")
-        if isinstance(bc_coef, bool) or not isinstance(bc_coef, numbers.Real) or not 0 <= bc_coef < float("inf"):
-            raise SLILInputError(f"bc_coef must be a finite number >= 0, got {bc_coef!r}")
-        self.bc_coef = float(bc_coef)
-        self.reward = check_reward_mode(reward)
+        self.lambda_gate, self.bc_coef, self.bc_batch_size, self.bc_steps = lambda_gate, bc_coef, bc_batch_size, \
+            bc_steps
+        self.n_demonstrations, self.reward = n_demonstrations, reward
         self.reward_min, self.reward_max, self.absorbing = reward_min, reward_max, absorbing
-        self.use_density_reward = bool(use_density_reward)
-        self.allow_other_env = bool(allow_other_env)
+        self.use_density_reward, self.allow_other_env = use_density_reward, allow_other_env
+        self._check_settings()
         self.demonstrations, self.flow = demonstrations, flow
         self.slil_iteration = 0
         self._gate_open = False
         if _init_setup_model:
             self._setup_model()
+
+    def _check_settings(self) -> None:
+        """Check (and normalize) SLIL's own settings: at construction, and again for a loaded model, whose
+        settings come from a file (:func:`sb3_slil.common.safe_zip.check_settings`)."""
+        self.lambda_gate = _positive_int(self.lambda_gate, "lambda_gate")
+        self.bc_batch_size = _positive_int(self.bc_batch_size, "bc_batch_size")
+        self.bc_steps = None if self.bc_steps is None else _positive_int(self.bc_steps, "bc_steps")
+        self.n_demonstrations = None if self.n_demonstrations is None else _positive_int(self.n_demonstrations,
+                                                                                           "n_demonstrations")
+        bc_coef = self.bc_coef
+        if isinstance(bc_coef, bool) or not isinstance(bc_coef, numbers.Real) or not 0 <= bc_coef < float("inf"):
+            raise SLILInputError(f"bc_coef must be a finite number >= 0, got {bc_coef!r}")
+        self.bc_coef = float(bc_coef)
+        self.reward = check_reward_mode(self.reward)
+        self.use_density_reward = bool(self.use_density_reward)
+        self.allow_other_env = bool(self.allow_other_env)
 
     # ------------------------------------------------------------------------------------------------- set-up
     def _setup_model(self) -> None:
@@ -217,30 +227,6 @@ class SLIL(PPO):
     def set_env(self, env, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
         self._setup_imitation(self.env)
-
-    def save(self, path, exclude: Optional[Sequence[str]] = None, include: Optional[Sequence[str]] = None) -> None:
-        """SB3's zip plus a plain-JSON description of the model (:mod:`sb3_slil.common.safe_zip`), written in one
-        atomic replace, so that ``SLIL.load(path, safe=True)`` can rebuild it without unpickling anything."""
-        save_model(self, path, exclude, include, save=super().save)
-
-    @classmethod
-    def load(cls, path, env=None, device="auto", custom_objects=None, print_system_info: bool = False,
-             force_reset: bool = True, safe: bool = False, **kwargs) -> "SLIL":
-        """SB3's ``load``; with ``safe=True``, rebuilt from the zip's plain-JSON description and weights alone.
-
-        SB3's ``data`` member is unpickled by the default load, so a tampered zip runs code; ``safe=True`` never
-        reads it (:func:`sb3_slil.common.safe_zip.load_model`) and refuses, with one line, a zip saved without a
-        description (by SB3 itself or an older sb3_slil).
-
-        :param safe: load without unpickling (``custom_objects`` and ``print_system_info`` do not apply then).
-        :param kwargs: as SB3's ``load`` (e.g. ``demonstrations=``, ``flow=``).
-        """
-        if safe:
-            if custom_objects:
-                raise SLILInputError("custom_objects replace unpickled entries; a safe load unpickles none")
-            return load_model(cls, path, env=env, device=device, force_reset=force_reset, **kwargs)
-        return super().load(path, env=env, device=device, custom_objects=custom_objects,
-                            print_system_info=print_system_info, force_reset=force_reset, **kwargs)
 
     def _excluded_save_params(self) -> List[str]:
         # expert data and the flow stay out of the zip; SLIL.load(path, env, demonstrations=..., flow=...)
