@@ -123,10 +123,11 @@ def test_open_gate_minibatch_gradient_is_ppo_loss_plus_bc_term(env_name, request
     def gradient(fused: bool):
         model.policy.zero_grad()
         np.random.seed(3)  # numpy draws in order: the first minibatch's expert pairs are the first batch_size
-        if fused:
-            with model._bc_in_ppo_minibatches():  # backward inside, as PPO.train does
-                loss = ppo_like_loss(*model.policy.evaluate_actions(obs, actions))
-                loss.backward()
+        if fused:  # as the PPO loop does: its loss of the first three, plus the fourth
+            model._prepare_fused_bc()
+            values, log_prob, entropy, bc_loss = model._evaluate_minibatch(0, obs, actions)
+            (ppo_like_loss(values, log_prob, entropy) + bc_loss).backward()
+            model._fused_bc = None
         else:
             index = np.random.randint(0, len(model._expert_obs), size=model.batch_size)
             expert_obs, expert_acts = model._expert_batch(index)
@@ -138,7 +139,7 @@ def test_open_gate_minibatch_gradient_is_ppo_loss_plus_bc_term(env_name, request
 
     for fused, reference in zip(gradient(True), gradient(False), strict=True):
         torch.testing.assert_close(fused, reference, rtol=1e-5, atol=1e-6)
-    assert "evaluate_actions" not in vars(model.policy)  # the policy's own method again after training
+    assert "evaluate_actions" not in vars(model.policy)  # nothing is patched onto the policy
 
 
 def test_fused_minibatch_runs_the_critic_on_the_rollout_rows_only(cartpole):
@@ -152,9 +153,9 @@ def test_fused_minibatch_runs_the_critic_on_the_rollout_rows_only(cartpole):
     critic_rows, actor_rows = [], []
     model.policy.value_net.register_forward_hook(lambda module, args, out: critic_rows.append(len(args[0])))
     model.policy.action_net.register_forward_hook(lambda module, args, out: actor_rows.append(len(args[0])))
-    with model._bc_in_ppo_minibatches():
-        values, log_prob, entropy = model.policy.evaluate_actions(obs, actions)
-        (values.sum() + log_prob.sum()).backward()
+    model._prepare_fused_bc()
+    values, log_prob, entropy, _ = model._evaluate_minibatch(0, obs, actions)
+    (values.sum() + log_prob.sum()).backward()
     assert critic_rows == [16] and actor_rows == [16 + model.batch_size]
     assert values.shape[0] == log_prob.shape[0] == entropy.shape[0] == 16
 
@@ -167,9 +168,8 @@ def test_fused_minibatch_runs_the_critic_on_the_rollout_rows_only(cartpole):
             return original(self, obs, actions)
 
     model.policy.__class__ = OwnEvaluation
-    with model._bc_in_ppo_minibatches():
-        values, log_prob, _ = model.policy.evaluate_actions(obs, actions)
-        (values.sum() + log_prob.sum()).backward()
+    values, log_prob, _, _ = model._evaluate_minibatch(0, obs, actions)
+    (values.sum() + log_prob.sum()).backward()
     assert own_calls == [16 + model.batch_size] and values.shape[0] == 16
 
 
@@ -304,7 +304,7 @@ def test_density_only_never_takes_a_bc_step(cartpole, monkeypatch):
                  **ABLATIONS["density_only"], **TINY)
     model.set_logger(Logger(None, []))
     monkeypatch.setattr(model, "_train_bc", lambda **kw: pytest.fail("density_only took a BC step"))
-    monkeypatch.setattr(model, "_bc_in_ppo_minibatches", lambda: pytest.fail("density_only fused the BC term"))
+    monkeypatch.setattr(model, "_prepare_fused_bc", lambda: pytest.fail("density_only fused the BC term"))
     # closed iterations leave the weights alone (an Adam step on a zero loss would still move them)
     assert _updates(model, 4) == [False, True, False, True]
 
@@ -403,20 +403,20 @@ def test_real_ppo_train_with_the_gate_open_carries_the_bc_gradient(cartpole):
     assert nll[1.0] < 0 < nll[0.0] and nll[1.0] < nll[0.0] - 0.05
 
 
-def test_an_sb3_train_loop_that_skips_the_backward_pass_is_caught(cartpole, monkeypatch):
-    """Were PPO.train to evaluate minibatches without back-propagating them, the BC term would vanish silently."""
-    demos, flow = cartpole
-    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=1, **TINY)
-    model.set_logger(Logger(None, []))
-    model.collect_rollouts(model.env, _NoCallback(model), model.rollout_buffer, model.n_steps)
+@pytest.mark.parametrize("env_id, extra", [("CartPole-v1", {}), ("Pendulum-v1", {"clip_range_vf": 0.2,
+                                                                       "target_kl": 0.01})])
+def test_the_imitation_ppo_loop_is_sb3_s_own(env_id, extra):
+    """SLIL's and DRIL's train() is SB3's PPO loop with two seams: with the seams at their defaults it must train
+    bitwise as SB3's PPO does (a Stable-Baselines3 release that changes PPO.train fails this, and the copy in
+    sb3_slil.common.imitation_ppo must follow it)."""
+    from sb3_slil.common.imitation_ppo import ImitationPPO
 
-    def evaluate_only(self):
-        for data in self.rollout_buffer.get(self.batch_size):
-            self.policy.evaluate_actions(data.observations, data.actions.long().flatten())
-
-    monkeypatch.setattr(PPO, "train", evaluate_only)
-    with pytest.raises(RuntimeError, match="once and back-propagate it: 1 evaluations .* 0 backward passes"):
-        model.train()
+    settings = dict(n_steps=64, batch_size=32, n_epochs=3, policy_kwargs={"net_arch": [8]}, seed=0, device="cpu",
+                    **extra)
+    ours, sb3 = (cls("MlpPolicy", env_id, **settings).learn(128) for cls in (ImitationPPO, PPO))
+    for (name, a), (_, b) in zip(ours.policy.state_dict().items(), sb3.policy.state_dict().items(), strict=True):
+        assert torch.equal(a, b), name
+    assert ours._n_updates == sb3._n_updates
 
 
 # ------------------------------------------------------------------------------------------- another task's data

@@ -36,14 +36,12 @@ policy normalized ones, and the BC term feeds expert states through the same nor
 
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 from typing import Any, ClassVar, Dict, List, Optional, Sequence, Type, TypeVar, Union
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3 import PPO
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
@@ -60,6 +58,7 @@ from sb3_slil.baselines.common import (
 from sb3_slil.common.ensemble import StackedPolicies, member_network
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.imitation_ppo import ImitationPPO
 from sb3_slil.common.safe_zip import SafeSaveLoad
 from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
@@ -199,7 +198,7 @@ class VecDRILReward(StateActionRewardVecWrapper):
         return self.reward_fn(obs, actions)  # C_U at (s_t, a_t)
 
 
-class DRIL(SafeSaveLoad, PPO):
+class DRIL(SafeSaveLoad, ImitationPPO):
     """PPO on DRIL's clipped disagreement reward, with a BC step after every PPO minibatch step.
 
     :param policy: as PPO (``"MlpPolicy"``, ...).
@@ -297,7 +296,7 @@ class DRIL(SafeSaveLoad, PPO):
 
     def _excluded_save_params(self) -> List[str]:
         return [*super()._excluded_save_params(), "demonstrations", "reward_wrapper", "ensemble", "_expert_obs",
-                "_expert_acts"]
+                "_expert_acts", "_bc_losses"]
 
     # ------------------------------------------------------------------------------------------------- ensemble
     def train_ensemble(self) -> None:
@@ -329,44 +328,27 @@ class DRIL(SafeSaveLoad, PPO):
         return (th.as_tensor(obs, dtype=th.float32, device=self.device),
                 th.as_tensor(self._expert_acts[index], device=self.device, dtype=acts_dtype))
 
-    @contextlib.contextmanager
-    def _bc_after_each_step(self):
-        """Within PPO.train, follow every optimizer step (one per PPO minibatch) by one BC step on
-        ``bc_batch_size`` expert pairs (paper Alg. 1: the BC loss is minimized alongside the RL cost)."""
-        optimizer = self.policy.optimizer
-        ppo_step = optimizer.step
-        losses: List[float] = []
-
-        def step_then_bc(*args, **kwargs):
-            result = ppo_step(*args, **kwargs)
-            obs, acts = self._expert_batch(self.bc_batch_size)
-            _, log_prob, _ = self.policy.evaluate_actions(obs, acts)
-            loss = -self.bc_coef * log_prob.mean()
-            optimizer.zero_grad()
-            loss.backward()
-            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-            ppo_step()
-            losses.append(loss.item())
-            return result
-
-        patched_before = "step" in vars(optimizer)
-        optimizer.step = step_then_bc
-        try:
-            yield losses
-        finally:
-            if patched_before:
-                optimizer.step = ppo_step
-            else:
-                del optimizer.step  # the optimizer class's method again
+    def _after_minibatch_step(self, index: int) -> None:
+        """Follow every PPO optimizer step by one BC step on ``bc_batch_size`` expert pairs (paper Alg. 1: the BC
+        loss is minimized alongside the RL cost)."""
+        if self.bc_coef == 0:
+            return
+        obs, acts = self._expert_batch(self.bc_batch_size)
+        _, log_prob, _ = self.policy.evaluate_actions(obs, acts)
+        loss = -self.bc_coef * log_prob.mean()
+        self.policy.optimizer.zero_grad()
+        loss.backward()
+        th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+        self.policy.optimizer.step()
+        self._bc_losses.append(loss.item())
 
     def train(self) -> None:
-        if self.bc_coef == 0:
-            super().train()
-            return
-        with self._bc_after_each_step() as losses:
-            super().train()
-        self.logger.record("train/bc_loss", float(np.mean(losses)) if losses else float("nan"))
-        self.logger.record("train/bc_steps", len(losses))
+        self._bc_losses: List[float] = []
+        super().train()
+        if self.bc_coef > 0:
+            self.logger.record("train/bc_loss", float(np.mean(self._bc_losses)) if self._bc_losses else
+                               float("nan"))
+            self.logger.record("train/bc_steps", len(self._bc_losses))
 
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
         continue_training = super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)

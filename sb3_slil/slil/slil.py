@@ -11,7 +11,8 @@ reward of a pretrained flow (:mod:`sb3_slil.rewards`: calibrated, with a soft fl
 an absorbing state by default), only in iterations with i mod λ == 0; an iteration whose gate is closed collects
 no rollout, spends no environment steps and trains on BC alone.  Within an open iteration the two terms form one
 objective: every PPO minibatch step also carries the BC term on as many expert pairs
-(:meth:`SLIL._bc_in_ppo_minibatches`), so one gradient step follows the sum of Eq. 4.
+(:meth:`SLIL._evaluate_minibatch`, a seam of the PPO loop in
+:mod:`sb3_slil.common.imitation_ppo`), so one gradient step follows the sum of Eq. 4.
 
 :data:`ABLATIONS` names the learners a results table compares: full SLIL, each term alone, and the paper's
 literal reward.
@@ -19,7 +20,6 @@ literal reward.
 
 from __future__ import annotations
 
-import contextlib
 import numbers
 import warnings
 from pathlib import Path
@@ -28,12 +28,12 @@ from typing import Any, ClassVar, Dict, List, Optional, Sequence, Type, TypeVar,
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3 import PPO
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 from sb3_slil.common.env_ids import check_same_env, env_id_of
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.imitation_ppo import ImitationPPO
 from sb3_slil.common.safe_zip import SafeSaveLoad
 from sb3_slil.rewards import DEFAULT_REWARD, check_reward_mode
 from sb3_slil.slil.buffers import DeferredRewardRolloutBuffer
@@ -69,7 +69,7 @@ def _evaluate_critic_on_first(policy: ActorCriticPolicy, obs: th.Tensor, actions
     return policy.value_net(latent_vf), distribution.log_prob(actions), distribution.entropy()
 
 
-class SLIL(SafeSaveLoad, PPO):
+class SLIL(SafeSaveLoad, ImitationPPO):
     """PPO with a behaviour-cloning term every iteration and the density reward every ``lambda_gate``-th.
 
     :param policy: as PPO (``"MlpPolicy"``, ...).
@@ -121,6 +121,7 @@ class SLIL(SafeSaveLoad, PPO):
         self.demonstrations, self.flow = demonstrations, flow
         self.slil_iteration = 0
         self._gate_open = False
+        self._fused_bc = None  # this train() call's expert minibatches while the gate is open
         if _init_setup_model:
             self._setup_model()
 
@@ -231,7 +232,7 @@ class SLIL(SafeSaveLoad, PPO):
     def _excluded_save_params(self) -> List[str]:
         # expert data and the flow stay out of the zip; SLIL.load(path, env, demonstrations=..., flow=...)
         return [*super()._excluded_save_params(), "demonstrations", "flow", "reward_wrapper", "_expert_obs",
-                "_expert_acts"]
+                "_expert_acts", "_fused_bc", "_fused_bc_losses"]
 
     # ------------------------------------------------------------------------------------------------- loop
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
@@ -253,8 +254,13 @@ class SLIL(SafeSaveLoad, PPO):
         self.logger.record("train/gate_open", int(self._gate_open))
         if self._gate_open and self.use_density_reward:
             if self.bc_coef > 0:
-                with self._bc_in_ppo_minibatches():
+                self._prepare_fused_bc()
+                try:
                     super().train()  # PPO on the density reward (second term of Eq. 4) plus the BC term
+                finally:
+                    self._fused_bc = None
+                losses = self._fused_bc_losses
+                self.logger.record("train/bc_loss", float(np.mean(losses)) if losses else float("nan"))
             else:
                 super().train()  # density_only: PPO alone
         elif self.bc_coef > 0:
@@ -271,67 +277,35 @@ class SLIL(SafeSaveLoad, PPO):
     def _n_ppo_minibatches(self) -> int:
         return self.n_epochs * -(-self.n_steps * self.n_envs // self.batch_size)
 
-    @contextlib.contextmanager
-    def _bc_in_ppo_minibatches(self):
-        """Within PPO.train, make each minibatch's gradient that of PPO's loss + bc_coef · NLL of expert actions.
-
-        PPO.train evaluates each minibatch with one ``policy.evaluate_actions`` call and back-propagates its loss.
-        Here that call evaluates the minibatch and ``batch_size`` expert pairs in one forward pass and returns
-        PPO's part; a hook on the joint log-probabilities adds the BC term's gradient (−bc_coef / n per expert
-        pair) in PPO's own backward pass.  So both terms share one forward, one backward, one gradient clip and
-        one optimizer step — without a copy of PPO.train, and much cheaper on a CPU than separate BC steps.
-        """
-        # Every minibatch's expert pairs drawn, gathered and normalized up front: per-call work is what costs on a
-        # CPU.  (VecNormalize's statistics do not change during train().)
+    def _prepare_fused_bc(self) -> None:
+        """Draw, gather and normalize the expert pairs of every PPO minibatch of this ``train()`` call up front
+        (per-call work is what costs on a CPU; VecNormalize's statistics do not change during ``train()``)."""
         n_minibatches = self._n_ppo_minibatches()
         index = np.random.randint(0, len(self._expert_obs), size=n_minibatches * self.batch_size)
         expert_obs, expert_acts = self._expert_batch(index)
-        batches_obs = expert_obs.reshape(n_minibatches, self.batch_size, *expert_obs.shape[1:])
-        batches_acts = expert_acts.reshape(n_minibatches, self.batch_size, *expert_acts.shape[1:])
-        policy_evaluate = self.policy.evaluate_actions
-        sb3_own = type(self.policy).evaluate_actions is ActorCriticPolicy.evaluate_actions
+        self._fused_bc = (expert_obs.reshape(n_minibatches, self.batch_size, *expert_obs.shape[1:]),
+                          expert_acts.reshape(n_minibatches, self.batch_size, *expert_acts.shape[1:]))
+        self._fused_bc_losses: List[float] = []
 
-        def evaluate(obs: th.Tensor, actions: th.Tensor, n: int):
-            if sb3_own:  # SB3's own evaluation, less the critic on the expert rows (their values are discarded)
-                return _evaluate_critic_on_first(self.policy, obs, actions, n)
-            return policy_evaluate(obs, actions)  # a policy's own evaluate_actions, used as it is
-        bc_grads: Dict[int, th.Tensor] = {}  # d(bc_coef · NLL)/d log π for a joint batch of n + batch_size
-        losses: List[th.Tensor] = []
-        calls = {"hooked": 0, "fired": 0, "largest": 0}  # checked after PPO.train: see below
-
-        def add_bc_gradient(grad: th.Tensor, bc_grad: th.Tensor) -> th.Tensor:
-            calls["fired"] += 1
-            return grad + bc_grad
-
-        def evaluate_with_bc(obs: th.Tensor, actions: th.Tensor):
-            n, k = len(obs), len(losses) % n_minibatches
-            values, log_prob, entropy = evaluate(th.cat([obs, batches_obs[k]]),
-                                                 th.cat([actions.to(expert_acts.dtype), batches_acts[k]]), n)
-            if log_prob.requires_grad:
-                if n not in bc_grads:
-                    bc_grads[n] = th.zeros_like(log_prob)
-                    bc_grads[n][n:] = -self.bc_coef / self.batch_size
-                log_prob.register_hook(lambda grad, bc_grad=bc_grads[n]: add_bc_gradient(grad, bc_grad))
-                calls["hooked"] += 1
-                calls["largest"] = max(calls["largest"], n)
-            losses.append(log_prob[n:].detach().mean())
-            return values[:n], log_prob[:n], None if entropy is None else entropy[:n]
-
-        self.policy.evaluate_actions = evaluate_with_bc
-        try:
-            yield
-        finally:
-            del self.policy.evaluate_actions  # the class's method again
-        # The swap relies on PPO.train evaluating each minibatch once and back-propagating what it returns; were
-        # a Stable-Baselines3 release to do otherwise, the BC term would vanish or meet the wrong expert batch.
-        if not 0 < calls["hooked"] <= n_minibatches or calls["fired"] != calls["hooked"] \
-                or calls["largest"] > self.batch_size:
-            raise RuntimeError(
-                f"SLIL's BC term expects PPO.train to evaluate each minibatch (at most {self.batch_size} rows) "
-                f"once and back-propagate it: {calls['hooked']} evaluations of up to {calls['largest']} rows for "
-                f"{n_minibatches} minibatches, {calls['fired']} backward passes through them")
-        self.logger.record("train/bc_loss", -self.bc_coef * float(th.stack(losses).mean()) if losses else
-                           float("nan"))
+    def _evaluate_minibatch(self, index: int, obs: th.Tensor, actions: th.Tensor):
+        """With the gate open, PPO's minibatch and ``batch_size`` expert pairs in one forward pass; the BC term
+        −bc_coef · mean log π(a_E|s_E) (Eq. 4's first term) joins PPO's loss, so both terms share one backward
+        pass, one gradient clip and one optimizer step."""
+        if self._fused_bc is None:
+            return super()._evaluate_minibatch(index, obs, actions)
+        batches_obs, batches_acts = self._fused_bc
+        n, k = len(obs), index % len(batches_obs)
+        joint_obs = th.cat([obs, batches_obs[k]])
+        joint_acts = th.cat([actions.to(batches_acts.dtype), batches_acts[k]])
+        if type(self.policy).evaluate_actions is ActorCriticPolicy.evaluate_actions:
+            # SB3's own evaluation, less the critic on the expert rows (their values would be discarded)
+            values, log_prob, entropy = _evaluate_critic_on_first(self.policy, joint_obs, joint_acts, n)
+        else:  # a policy's own evaluate_actions, used as it is
+            values, log_prob, entropy = self.policy.evaluate_actions(joint_obs, joint_acts)
+            values = values[:n]
+        bc_loss = -self.bc_coef * log_prob[n:].mean()
+        self._fused_bc_losses.append(float(bc_loss.detach()))
+        return values, log_prob[:n], None if entropy is None else entropy[:n], bc_loss
 
     def _expert_batch(self, index: np.ndarray):
         obs = self._expert_obs[index]
