@@ -9,7 +9,10 @@ Finished cells' rows go to ``benchmarks/results/<experiment>.csv`` (failed attem
 package version has finished and resumes the others from their last checkpoint.  Each cell's folder
 (``$SB3_SLIL_CACHE/sweeps/<experiment>/<cell id>-<package version>``, default cache ``~/.cache/sb3_slil``)
 holds its log, checkpoints and TensorBoard logs.  Then the experiment's report redraws its RESULTS.md section
-and plots.  The exit status is the number of failed cells (at most 255).
+and plots.  A cell whose worker died is run once more.  The exit status is the number of cells that failed in
+the end (at most 255); 2 for bad input or a damaged results file (one line naming it); 128 + the signal when
+stopped by SIGTERM or SIGINT.  A results file's cut last line is moved to ``<file>.damaged`` (with a message)
+and its cell run again.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -38,6 +42,16 @@ def _parse_shard(text: str):
     return index, count
 
 
+def _whole_number(text: str, key: str, value, least: int) -> int:
+    """``value`` as an int when it is a whole number (``1e5`` too) of at least ``least``, else the flag's error
+    (a cell field that is not one would fail in every cell, or run a nonsense budget and file its rows)."""
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or value < least:
+        raise _CliError(f"--set {text!r}: {key} must be a whole number of at least {least}")
+    return value
+
+
 def _parse_override(text: str, experiment):
     """``KEY=VALUE``, VALUE read as JSON (``1e-3``, ``true``, ``[64, 64]``, ``{"net_arch": [16]}``) or a string."""
     key, sep, raw = text.partition("=")
@@ -47,6 +61,10 @@ def _parse_override(text: str, experiment):
         value = json.loads(raw)
     except json.JSONDecodeError:
         value = raw
+    if key == "timesteps":
+        value = _whole_number(text, key, value, 0)
+    elif key == "n_demonstrations":
+        value = None if value in (None, "all") else _whole_number(text, key, value, 1)
     if key not in ("timesteps", "n_demonstrations") and experiment.check_override is not None:
         try:
             experiment.check_override(key, value)
@@ -104,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("experiment", help="an experiment's name (an unknown one lists the known ones)")
     parser.add_argument("--backend", choices=["process", "ray"], default="process")
     parser.add_argument("--address", default=None, help="Ray cluster address ('auto': the running cluster)")
-    parser.add_argument("--workers", type=int, default=None, help="cells at once (default: all CPUs)")
+    parser.add_argument("--workers", type=int, default=None, help="cells at once, at least 1 (default: all CPUs)")
     parser.add_argument("--shard", default=None, metavar="I/N", help="run only share I of N of the grid")
     parser.add_argument("--only", action="append", default=[], metavar="FIELD=VALUE[,VALUE...]",
                         help=f"run only the cells with one of these values (repeatable; FIELD: "
@@ -122,22 +140,39 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from runner import experiments
-    from runner.store import ResultStore
-    from runner.sweep import default_workroot, estimate_seconds, run_sweep, shard, stamp
+    from runner.store import DamagedCSV, ResultStore
+    from runner.sweep import Terminated, shard
 
     args = build_parser().parse_args(argv)
     version = code_version()  # fixed now: the code this process imported
     try:
+        if args.workers is not None and args.workers < 1:  # 0 would read as "all CPUs", -1 fail in the pool
+            raise _CliError(f"--workers {args.workers}: need at least 1 (leave it out for all CPUs)")
         experiment = experiments.get(args.experiment)
         overrides = [_parse_override(text, experiment) for text in args.overrides]
         cells = _select(_apply(experiment.grid(), overrides), args.only)
         if args.shard:
             cells = shard(cells, *_parse_shard(args.shard))
-    except (experiments.UnknownExperimentError, _CliError) as exc:
+        store = ResultStore(args.results_dir, experiment.name)
+        for message in store.set_aside_cut_line():  # a cut last line: its cell is then run again
+            print(f"sweep.py: {message}", file=sys.stderr)
+        return _sweep(args, experiment, cells, store, version)
+    except (experiments.UnknownExperimentError, _CliError, DamagedCSV) as exc:
         print(f"sweep.py: error: {exc}", file=sys.stderr)
         return 2
-    store = ResultStore(args.results_dir, experiment.name)
+    except (KeyboardInterrupt, Terminated) as exc:
+        signum = exc.args[0] if isinstance(exc, Terminated) else signal.SIGINT
+        print(f"sweep.py: stopped by {signal.Signals(signum).name}; a rerun resumes the unfinished cells",
+              file=sys.stderr)
+        return 128 + signum
+
+
+def _sweep(args, experiment, cells, store, version) -> int:
+    """Run the pending cells (or list them, for ``--dry-run``), then redraw the report; the exit status."""
+    from runner.sweep import default_workroot, estimate_seconds, run_sweep, stamp
+
     package = os.environ.get(PACKAGE_ENV) or version["package"]
+    counts = {"failed": 0}
     if not args.report_only:
         done = store.done_ids(package)
         pending = [cell for cell in cells if cell.id not in done]
@@ -157,7 +192,6 @@ def main(argv=None) -> int:
 
         print(f"{experiment.name}: {len(cells)} cells, {len(cells) - len(pending)} done, {len(pending)} to run "
               f"(package {package})", file=sys.stderr)
-        counts = {"failed": 0}
         if pending:
             backend = make_backend(args.backend, args.address, args.workers)
             counts = run_sweep(experiment, pending, store, backend, default_workroot(),
@@ -166,7 +200,7 @@ def main(argv=None) -> int:
             print(f"{counts['failed']} cell(s) failed; see {store.failures_path}", file=sys.stderr)
     if experiment.report is not None:
         experiment.report(store.rows(), Path(args.results_dir))
-    return min(counts["failed"], 255) if not args.report_only else 0
+    return min(counts["failed"], 255)
 
 
 if __name__ == "__main__":

@@ -7,46 +7,65 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import os
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from typing import Any, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence
 
 BENCHMARKS_DIR = Path(__file__).resolve().parent.parent
 
 
 class ProcessBackend:
-    """``concurrent.futures`` process pool, spawned workers (no fork of a process that may hold torch threads).
+    """``concurrent.futures`` process pools, spawned workers (no fork of a process that may hold torch threads).
 
-    :param workers: parallel cells; default: the machine's cores.
+    Each cell slot is a pool of one worker: a worker that dies (killed, out of memory) breaks only its own pool,
+    so only its own cell is lost and a fresh pool takes the slot.  (One shared pool fails every cell in flight
+    with ``BrokenProcessPool`` and takes no more.)
+
+    :param workers: parallel cells (at least 1); default: the machine's cores.
     """
 
     name = "process"
 
     def __init__(self, workers: Optional[int] = None):
-        from runner.execute import init_worker
-
+        if workers is not None and workers < 1:
+            raise ValueError(f"workers must be at least 1, got {workers}")
         self.capacity = int(workers or os.cpu_count() or 1)
-        self._pool = cf.ProcessPoolExecutor(self.capacity, mp_context=multiprocessing.get_context("spawn"),
-                                            initializer=init_worker)
+        self._idle: List[cf.ProcessPoolExecutor] = []
+        self._busy: Dict[cf.Future, cf.ProcessPoolExecutor] = {}
 
     def submit(self, *args: Any) -> cf.Future:
-        from runner.execute import execute_cell
+        from runner.execute import execute_cell, init_worker
 
-        return self._pool.submit(execute_cell, *args)
+        if self._idle:
+            pool = self._idle.pop()
+        else:  # the runner's pid: its workers end themselves when it is gone (init_worker)
+            pool = cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
+                                          initializer=init_worker, initargs=(os.getpid(),))
+        future = pool.submit(execute_cell, *args)
+        self._busy[future] = pool
+        return future
 
     def wait(self, handles: Sequence[cf.Future]) -> List[cf.Future]:
         done, _ = cf.wait(handles, return_when=cf.FIRST_COMPLETED)
         return list(done)
 
-    @staticmethod
-    def result(handle: cf.Future) -> Any:
+    def result(self, handle: cf.Future) -> Any:
+        """The cell's outcome; raises when its worker died (``BrokenProcessPool``)."""
+        pool = self._busy.pop(handle)
+        if isinstance(handle.exception(), BrokenProcessPool):
+            pool.shutdown(wait=False)
+        else:
+            self._idle.append(pool)
         return handle.result()
 
     def close(self, cancel: bool = False) -> None:
-        if cancel:
-            # stop at once: running cells lose only the work since their last checkpoint
-            for process in list(getattr(self._pool, "_processes", {}).values()):
-                process.terminate()
-        self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        for pool in [*self._idle, *self._busy.values()]:
+            if cancel:
+                # stop at once: running cells lose only the work since their last checkpoint
+                for process in list((getattr(pool, "_processes", None) or {}).values()):
+                    process.terminate()
+            pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        self._idle, self._busy = [], {}
 
 
 class RayBackend:

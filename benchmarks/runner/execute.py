@@ -6,10 +6,11 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import threading
 import time
 import traceback
 from pathlib import Path
-from typing import Any, Dict
+from typing import Any, Dict, Optional
 
 LOG = "log.txt"
 #: pins the package version cells are keyed by (default: the git tree of sb3_slil/); tests set it so that a
@@ -17,9 +18,27 @@ LOG = "log.txt"
 PACKAGE_ENV = "SB3_SLIL_SWEEP_PACKAGE"
 
 
-def init_worker() -> None:
-    """Process set-up: one thread each (cells run side by side; one thread also makes CPU runs reproducible)."""
+#: seconds between a worker's looks at its runner
+PARENT_POLL_S = 0.5
+
+
+def _exit_when_orphaned(parent: int) -> None:
+    # a pool worker blocks on its task queue once its cell is done, and that queue never closes when the runner
+    # is killed (each worker holds its write end too): without this it would wait there forever
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
+
+
+def init_worker(parent: Optional[int] = None) -> None:
+    """Process set-up: one thread each (cells run side by side; one thread also makes CPU runs reproducible).
+
+    :param parent: the runner's pid; the worker ends itself, its cell wherever it is (the cell keeps its last
+        checkpoint), as soon as that process is gone, however it ended.
+    """
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if parent is not None:
+        threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True).start()
     import torch
 
     torch.set_num_threads(1)

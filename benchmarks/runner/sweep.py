@@ -36,27 +36,34 @@ def stamp(package: str, commit: str) -> Dict[str, str]:
     return {"package": package, "code": commit, "command": command_line(), "machine": machine()}
 
 
-class _Terminated(Exception):
-    pass
+class Terminated(Exception):
+    """SIGTERM reached the runner (``args[0]``: the signal number)."""
 
 
 def _raise_terminated(signum, _frame):
-    raise _Terminated(signum)
+    raise Terminated(signum)
+
+
+#: attempts a cell gets when its worker dies under it (killed, out of memory); an error the cell raises itself
+#: is not retried (it would fail again the same way)
+ATTEMPTS = 2
 
 
 def run_sweep(experiment, cells: Sequence[Cell], store: ResultStore, backend, workroot: Path,
               stamp_columns: Dict[str, str], progress: bool = True) -> Dict[str, int]:
     """Run ``cells`` (the caller has left out finished ones) with at most ``backend.capacity`` in flight.
 
-    A finished cell's rows are filed in one atomic replace; a failed cell is filed as a failure row with its
-    error line and the others go on.  SIGTERM/SIGINT stop the workers at once (each cell keeps its last
-    checkpoint).  Returns ``{"done": n, "failed": n}``.
+    A finished cell's rows are filed in one atomic replace; each failed attempt is filed as a failure row with
+    its error line and the others go on.  A cell whose worker died is run once more (it resumes from its last
+    checkpoint).  SIGTERM (:class:`Terminated`) and SIGINT stop the workers at once (each cell keeps its last
+    checkpoint).  Returns ``{"done": n, "failed": n}``, ``failed`` counting the cells that failed in the end.
     """
     from tqdm import tqdm
 
     package = stamp_columns["package"]
     queue = list(cells)
     in_flight: Dict[Any, Cell] = {}
+    attempts: Dict[Cell, int] = {}
     counts = {"done": 0, "failed": 0}
     bar = tqdm(total=len(queue), unit="cell", desc=experiment.name, disable=not progress, dynamic_ncols=True)
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
@@ -65,14 +72,17 @@ def run_sweep(experiment, cells: Sequence[Cell], store: ResultStore, backend, wo
         while queue or in_flight:
             while queue and len(in_flight) < backend.capacity:
                 cell = queue.pop(0)
+                attempts[cell] = attempts.get(cell, 0) + 1
                 workdir = cell_workdir(workroot, cell, package)
                 in_flight[backend.submit(experiment, cell, str(workdir), package)] = cell
             bar.set_postfix_str(f"running {len(in_flight)}, failed {counts['failed']}")
             for handle in backend.wait(list(in_flight)):
                 cell = in_flight.pop(handle)
+                lost = False
                 try:
                     outcome = backend.result(handle)
                 except Exception as exc:  # noqa: BLE001 - a worker that died (killed, out of memory)
+                    lost = True
                     outcome = {"rows": [], "wall_s": float("nan"), "error": f"worker lost: {type(exc).__name__}: "
                                f"{str(exc).splitlines()[0] if str(exc) else ''}"}
                 now = dt.datetime.now().isoformat(timespec="seconds")
@@ -80,14 +90,19 @@ def run_sweep(experiment, cells: Sequence[Cell], store: ResultStore, backend, wo
                 if outcome["error"] is None:
                     store.record([{**base, **row} for row in outcome["rows"]])
                     counts["done"] += 1
+                    bar.update(1)
+                    continue
+                store.record_failure({**base, "error": outcome["error"], "attempt": attempts[cell],
+                                      "log": str(cell_workdir(workroot, cell, package) / "log.txt")})
+                if lost and attempts[cell] < ATTEMPTS:
+                    queue.append(cell)
+                    bar.write(f"failed, to be retried: {cell.id}: {outcome['error']}")
                 else:
-                    store.record_failure({**base, "error": outcome["error"],
-                                          "log": str(cell_workdir(workroot, cell, package) / "log.txt")})
                     counts["failed"] += 1
                     bar.write(f"failed: {cell.id}: {outcome['error']}")
-                bar.update(1)
-                bar.set_postfix_str(f"running {len(in_flight)}, failed {counts['failed']}")
-    except (KeyboardInterrupt, _Terminated):
+                    bar.update(1)
+            bar.set_postfix_str(f"running {len(in_flight)}, failed {counts['failed']}")
+    except (KeyboardInterrupt, Terminated):
         cancelled = True
         raise
     finally:
