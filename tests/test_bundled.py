@@ -21,6 +21,18 @@ def test_bundled_data_stays_under_64_mb():
     assert total < 64 * 2**20, f"bundled data is {total / 2**20:.1f} MB"
 
 
+def test_each_expert_is_shipped_once_and_without_optimizer_state():
+    import hashlib
+    import zipfile
+
+    zips = sorted((DATA_DIR / "experts").glob("*/*.zip"))
+    digests = [hashlib.sha256(path.read_bytes()).hexdigest() for path in zips]
+    assert len(set(digests)) == len(digests), "a bundled expert zip is a byte copy of another"
+    for path in zips:
+        with zipfile.ZipFile(path) as archive:
+            assert not [n for n in archive.namelist() if n.endswith("optimizer.pth")], path
+
+
 @pytest.mark.parametrize("env_id", TASK_IDS)
 def test_expert_is_bundled_with_its_modes(env_id):
     expert = load_expert(env_id)

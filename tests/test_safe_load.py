@@ -215,13 +215,27 @@ def test_undescribable_settings_save_but_refuse_a_safe_load(tmp_path):
 
 
 # -------------------------------------------------------------------------------------------------- experts
+def _with_optimizers_of(model, path, target) -> Path:
+    """``path`` with the optimizer members ``strip_optimizers`` took out put back, from ``model``'s (fresh)
+    optimizers: SB3's pickled load insists on every state dict."""
+    from stable_baselines3.common.save_util import recursive_getattr
+
+    members = _members(path)
+    for name in json.loads(members[SAFE_MEMBER]).get("stripped", []):
+        buffer = io.BytesIO()
+        torch.save(recursive_getattr(model, name).state_dict(), buffer)
+        members[f"{name}.pth"] = buffer.getvalue()
+    return _write_zip(target, members)
+
+
 @pytest.mark.parametrize("path", BUNDLED_ZIPS, ids=lambda p: f"{p.parent.name}/{p.stem}")
-def test_bundled_expert_loads_safely_and_predicts_as_the_pickled_load(path):
+def test_bundled_expert_loads_safely_and_predicts_as_the_pickled_load(path, tmp_path):
     from sb3_slil.experts.storage import MANIFEST, expert_algorithms
 
     algo = expert_algorithms()[json.loads((path.parent / MANIFEST).read_text())["algo"]]  # TRPO; Humanoid: SAC
-    pickled = algo.load(path, device="cpu")  # our own bundled file: the reference
     safe = load_model(algo, path, device="cpu")
+    # our own bundled file, read SB3's way: the reference (bundled experts ship without optimizer state)
+    pickled = algo.load(_with_optimizers_of(safe, path, tmp_path / "whole.zip"), device="cpu")
     obs = np.random.default_rng(1).normal(size=(128, *pickled.observation_space.shape)).astype(np.float32)
     _assert_same_model(pickled, safe, obs)
     with zipfile.ZipFile(path) as archive:
@@ -275,7 +289,9 @@ def test_tampered_expert_runs_no_code(tampered_expert, tmp_path, capsys):
 def test_record_refuses_an_undescribed_expert_unless_told(tmp_path, capsys):
     directory = tmp_path / "old"
     shutil.copytree(DATA_DIR / "experts" / "CartPole-v1", directory)
-    _without_description(DATA_DIR / "experts" / "CartPole-v1" / "mode0.zip", directory / "mode0.zip")
+    bundled = DATA_DIR / "experts" / "CartPole-v1" / "mode0.zip"  # as SB3 saved it: with its optimizer
+    whole = _with_optimizers_of(load_model(TRPO, bundled, device="cpu"), bundled, tmp_path / "whole.zip")
+    _without_description(whole, directory / "mode0.zip")
     argv = ["record", "--env", "CartPole-v1", "--n-episodes", "1", "--expert", str(directory),
             "--out", str(tmp_path / "demos.npz")]
     assert experts_cli(argv) == 2

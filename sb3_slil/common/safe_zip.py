@@ -593,13 +593,16 @@ def load_model(cls: Type, path: PathOrFile, env=None, device: Union[th.device, s
             raise
         raise SLILInputError(f"{path}: the described model cannot be built ({exc!s:.200})") from None
     expected_dicts, expected_vars = model._get_torch_save_params()
-    if sorted(state_dicts) != sorted(expected_dicts) or not set(torch_variables) <= set(expected_vars):
+    # every state dict, or (a zip stripped for prediction, see strip_optimizers) every one but the optimizers'
+    without_optimizers = sorted(d for d in expected_dicts if not d.endswith("optimizer"))
+    if sorted(state_dicts) not in (sorted(expected_dicts), without_optimizers) \
+            or not set(torch_variables) <= set(expected_vars):
         raise SLILInputError(f"{path}: weights {state_dicts} / {torch_variables} are not the ones "
                              f"{cls.__name__} has ({expected_dicts} / {expected_vars})")
     device = get_device(device)
     params = _read_tensors(path, state_dicts, device)
     try:
-        model.set_parameters(params, exact_match=True, device=device)
+        model.set_parameters(params, exact_match=sorted(state_dicts) == sorted(expected_dicts), device=device)
     except (RuntimeError, ValueError, KeyError) as exc:
         first = str(exc).strip().splitlines()[0]
         raise SLILInputError(f"{path}: the weights do not fit the described policy ({first:.200})") from None
@@ -652,3 +655,28 @@ class SafeSaveLoad:
                              print_system_info=print_system_info, force_reset=force_reset, **kwargs)
         check_settings(model)
         return model
+
+
+def strip_optimizers(source: PathOrFile, target: Union[str, Path]) -> None:
+    """Write ``source``'s zip to ``target`` without its optimizers' state (``*optimizer.pth`` members), for a model
+    that is only used to predict (a bundled expert): Adam's moments are twice the size of the weights.  The
+    description lists the remaining state dicts; :func:`load_model` loads such a zip with fresh optimizers."""
+    with open_zip(source) as archive:
+        members = {info.filename: (info, archive.read(info.filename)) for info in archive.infolist()}
+    description = json.loads(members[SAFE_MEMBER][1]) if SAFE_MEMBER in members else None
+    if description is None or description.get("describable") is not True:
+        raise SLILInputError(f"{source}: only a zip with a safe description can be stripped of its optimizers")
+    dropped = [name for name in description["state_dicts"] if name.endswith("optimizer")]
+    description["state_dicts"] = [name for name in description["state_dicts"] if name not in dropped]
+    description["stripped"] = dropped
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w") as archive:
+        for name, (info, content) in members.items():
+            if name == SAFE_MEMBER or name[: -len(".pth")] in dropped:
+                continue
+            archive.writestr(info, content)
+        info = zipfile.ZipInfo(SAFE_MEMBER, date_time=(1980, 1, 1, 0, 0, 0))
+        info.compress_type = zipfile.ZIP_DEFLATED
+        archive.writestr(info, json.dumps(description, indent=1, allow_nan=False) + "\n")
+    with atomic_path(target) as tmp:
+        tmp.write_bytes(out.getvalue())

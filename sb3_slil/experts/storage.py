@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Dict, Optional, Union
+from typing import Dict, Optional, Tuple, Union
 
 import numpy as np
 from stable_baselines3.common.vec_env import VecNormalize
@@ -111,10 +111,27 @@ def load_expert(env_id_or_path: Union[str, Path], seed: int = 0, device: str = "
         raise SLILInputError(f"{manifest_path}: malformed expert manifest ({exc!r})") from None
     components = []
     for k, mode in enumerate(modes):
-        model_path = directory / mode["model"]
-        if not model_path.is_file():
-            raise SLILInputError(f"{manifest_path}: mode {k} model {model_path} is missing")
+        model_path, normalization = _mode_files(directory, manifest_path, k, mode)
         model = load_model(algo, model_path, device=device) if safe else algo.load(model_path, device=device)
-        normalizer = load_normalizer(directory / mode["normalization"]) if mode.get("normalization") else None
+        normalizer = load_normalizer(normalization) if normalization is not None else None
         components.append(ExpertComponent(model, normalizer))
     return Expert(components, [m["probability"] for m in modes], seed=seed)
+
+
+def _mode_files(directory: Path, manifest_path: Path, k: int, mode: dict) -> Tuple[Path, Optional[Path]]:
+    """(model zip, normalization statistics or None) of mode ``k``: its own files, or, for a mode that is another
+    task's expert (``same_expert_as``, e.g. HalfCheetah2's forward runner), that expert's files in the folder
+    beside this one (each expert is shipped once)."""
+    try:
+        if mode.get("same_expert_as") is not None and mode.get("model") is None:
+            source = expert_dir(mode["same_expert_as"], directory.parent)
+            index = int(mode.get("same_expert_mode", 0))  # manifests older than the field: mode 0
+            source_mode = json.loads((source / MANIFEST).read_text())["modes"][index]
+            return _mode_files(source, source / MANIFEST, index, source_mode)
+        model_path = directory / mode["model"]
+        normalization = directory / mode["normalization"] if mode.get("normalization") else None
+    except (OSError, json.JSONDecodeError, KeyError, IndexError, TypeError, ValueError) as exc:
+        raise SLILInputError(f"{manifest_path}: mode {k} names no readable model ({exc!r:.120})") from None
+    if not model_path.is_file():
+        raise SLILInputError(f"{manifest_path}: mode {k} model {model_path} is missing")
+    return model_path, normalization

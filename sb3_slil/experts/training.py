@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from sb3_slil.common.atomic import atomic_path, copy_atomic, write_text_atomic
 from sb3_slil.common.paths import cache_dir, slug
-from sb3_slil.common.safe_zip import load_model, save_model
+from sb3_slil.common.safe_zip import load_model, save_model, strip_optimizers
 from sb3_slil.common.zoo_config import zoo_config, zoo_hyperparams_file
 from sb3_slil.experts.storage import (
     MANIFEST,
@@ -311,24 +311,24 @@ def train_expert(env_id: str, out_dir: Optional[Path] = None, run_dir: Optional[
             entry.update(_previous_training(previous, k))
             continue
         if mode.same_expert_as is not None:
-            # e.g. HalfCheetah2's forward runner is HalfCheetah-v4's expert: train (or reuse) that one.
+            # e.g. HalfCheetah2's forward runner is HalfCheetah-v4's expert: train (or reuse) that one, and let
+            # the manifest point at it (load_expert reads it from there: each expert is shipped once)
             source = expert_dir(mode.same_expert_as, out_dir.parent)
             if not (source / "expert.json").is_file():
                 train_expert(mode.same_expert_as, source, run_dir.parent / slug(mode.same_expert_as),
                              n_timesteps, seed, checkpoint_every, progress_bar)
-            j = mode.same_expert_mode
-            copy_atomic(source / f"mode{j}.zip", out_dir / model_name)
-            if entry["normalization"]:
-                copy_atomic(source / f"mode{j}_normalization.npz", out_dir / norm_name)
-            entry.update(_previous_training(_manifest_or_none(source), j))  # how the copied expert was trained
+            for stale in (out_dir / model_name, out_dir / norm_name):
+                stale.unlink(missing_ok=True)  # a copy an earlier version made
+            entry.update({"model": None, "normalization": None})
+            entry.update(_previous_training(_manifest_or_none(source), mode.same_expert_mode))
             continue
         checkpoint = train_mode(task, k, ModeRun(run_dir / f"mode{k}"), budget, seed + k, checkpoint_every,
                                 progress_bar)
         entry.update({"n_timesteps": budget, "seed": seed + k})
-        copy_atomic(checkpoint / "model.zip", out_dir / model_name)
+        strip_optimizers(checkpoint / "model.zip", out_dir / model_name)  # an expert only predicts
         if entry["normalization"]:
             copy_atomic(checkpoint / "vecnormalize.npz", out_dir / norm_name)
-    if all((out_dir / e["model"]).is_file() for e in entries):
+    if all(e["model"] is None or (out_dir / e["model"]).is_file() for e in entries):
         write_manifest(out_dir, {"env_id": env_id, "algo": task.expert_algo, "n_timesteps_per_mode": budget,
                                  "seed": seed, "modes": entries})
     return out_dir
