@@ -95,7 +95,13 @@ def resolve_flow(flow: FlowLike, device="auto", n_trajectories: Optional[int] = 
     if isinstance(flow, Path) or (isinstance(flow, str) and (flow.endswith(".zip") or Path(flow).exists())):
         return DCNF.load(flow, device)
     if isinstance(flow, str):
-        return load_pretrained(flow, device, n_trajectories=n_trajectories)
+        from sb3_slil.common.errors import UnknownTaskError
+
+        try:
+            return load_pretrained(flow, device, n_trajectories=n_trajectories)
+        except UnknownTaskError as exc:
+            raise UnknownTaskError(f"{exc}; flow= takes a DCNF, a flow zip or a paper task's id (its bundled "
+                                   f"flow), and SLIL without flow= fits a DCNF on its demonstrations") from None
     raise SLILInputError(f"flow must be a DCNF, a flow zip path or an env id, got {type(flow).__name__}")
 
 

@@ -6,7 +6,9 @@ Called by the import hook in ``sb3_slil_zoo_hook`` right after each RL-Zoo modul
   ``ALGOS["pwil_ppo"] = PWILPPO`` (:data:`ALGORITHMS`; ``--algo`` choices, ``enjoy``'s loader);
 - ``rl_zoo3.hyperparams_opt`` — their ``HYPERPARAMS_SAMPLER`` entries for ``-optimize``;
 - ``rl_zoo3.exp_manager`` — ``--algo slil|dril|kde|pwil_ppo`` without ``--conf-file`` reads this package's config
-  (:data:`CONFIGS`) rather than a file inside RL-Zoo's own folder.
+  (:data:`CONFIGS`) rather than a file inside RL-Zoo's own folder, and an env without its own entry in that file
+  (any env but the paper's tasks) takes the file's ``default`` entry, saying so in one line, where RL-Zoo would
+  refuse it (``python -m rl_zoo3.train --algo slil --env Pendulum-v1 -params demonstrations:"'demos.npz'"``).
 """
 
 from __future__ import annotations
@@ -86,6 +88,47 @@ def _patch_experiment_manager(module: ModuleType) -> None:
 
     __init__._sb3_slil = True
     manager.__init__ = __init__
+    read = manager.read_hyperparameters
+
+    def read_hyperparameters(self):
+        entry = _default_entry(self.algo, str(self.config), self.env_name.gym_id)
+        if entry is None:
+            return read(self)
+        return _use_entry(self, entry)
+
+    manager.read_hyperparameters = read_hyperparameters
+
+
+def _default_entry(algo: str, config: str, env_id: str):
+    """The ``default`` entry of ``config`` for one of our algorithms on an env the YAML file has no entry for;
+    None where RL-Zoo's own reading applies (the env has an entry, another algorithm, a Python config)."""
+    if algo not in CONFIGS or not config.endswith((".yml", ".yaml")):
+        return None
+    import yaml
+
+    from sb3_slil.common.zoo_config import DEFAULT_ENTRY
+
+    with open(config) as handle:
+        entries = yaml.safe_load(handle)
+    if not isinstance(entries, dict) or env_id in entries or not isinstance(entries.get(DEFAULT_ENTRY), dict):
+        return None
+    print(f"sb3_slil: {env_id} has no entry in {config}: using its {DEFAULT_ENTRY!r} entry")
+    return dict(entries[DEFAULT_ENTRY])
+
+
+def _use_entry(manager, entry: Dict[str, Any]):
+    """What RL-Zoo 2.3's ``ExperimentManager.read_hyperparameters`` returns, for ``entry`` (the same prints)."""
+    from collections import OrderedDict
+    from pprint import pprint
+
+    print(f"Loading hyperparameters from: {manager.config}")
+    hyperparams = dict(entry)
+    if manager.custom_hyperparams is not None:
+        hyperparams.update(manager.custom_hyperparams)
+    saved_hyperparams = OrderedDict([(key, hyperparams[key]) for key in sorted(hyperparams.keys())])
+    print("Default hyperparameters for environment (ones being tuned will be overridden):")
+    pprint(saved_hyperparams)
+    return hyperparams, saved_hyperparams
 
 
 def register(module: ModuleType) -> None:

@@ -89,3 +89,19 @@ def test_test_split_is_regenerated_identically_and_cached(env_id, tmp_path, monk
         np.testing.assert_array_equal(a.obs, b.obs)
     train = load_demonstrations(env_id, "train", n=3)
     assert not np.array_equal(train[0].obs[:5], first[0].obs[:5]), "test split must differ from the train split"
+
+
+def test_the_cached_flow_of_n_demonstrations_is_keyed_by_the_demonstrations(tmp_path, monkeypatch):
+    """Re-recorded demonstrations (a retrained expert) must never meet a flow fitted to the old ones."""
+    import shutil
+
+    from sb3_slil.experts import demonstrations
+    from sb3_slil.flows.pretrained import pretrained_path
+
+    before = pretrained_path("Hopper-v4", n_trajectories=4)
+    copy = tmp_path / "Hopper-v4-train.npz"
+    shutil.copy(demonstrations.bundled_path("Hopper-v4"), copy)
+    copy.write_bytes(copy.read_bytes() + b"\0")  # other bytes: other demonstrations
+    monkeypatch.setattr(demonstrations, "bundled_path", lambda env_id: copy)
+    assert pretrained_path("Hopper-v4", n_trajectories=4) != before
+    assert pretrained_path("Hopper-v4") == DATA_DIR / "flows" / "Hopper-v4-dcnf.zip"  # the bundled one stays put

@@ -11,7 +11,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
-from sb3_slil.common.env_ids import check_same_env, env_id_of
+from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
 
 DemonstrationsLike = Union[None, str, Path, Sequence]
@@ -59,16 +59,11 @@ def slil_only_keys() -> List[str]:
 
 
 def task_config(env_id: Optional[str]):
-    """The task's entry in slil.yml (the PPO settings every PPO-based method shares), or None for an env that
-    has none (a custom env: the algorithm's own defaults then apply)."""
+    """The task's entry in slil.yml (the PPO settings every PPO-based method shares); for an env without one (any
+    env but the paper's tasks, or one without an id) slil.yml's ``default`` entry."""
     from sb3_slil.common.zoo_config import slil_config
 
-    if env_id is None:
-        return None
-    try:
-        return slil_config(env_id)
-    except SLILInputError:
-        return None
+    return slil_config(env_id)
 
 
 def ppo_settings(env_id: Optional[str], hyperparams: Dict[str, Any],
@@ -98,13 +93,17 @@ def ppo_settings(env_id: Optional[str], hyperparams: Dict[str, Any],
 def make_env(env: Union[str, VecEnv], n_envs: int, normalize: Optional[Dict[str, Any]], seed: int) -> VecEnv:
     """A VecEnv from an env id (``n_envs`` copies seeded from ``seed``, VecNormalize on top as RL-Zoo puts it), or
     the caller's own VecEnv unchanged."""
+    from sb3_slil.common.spaces import check_state_space
+
     if isinstance(env, VecEnv):
+        check_state_space(env.observation_space, env_id_of(env) or "the env")
         return env
     if not isinstance(env, str):
         raise SLILInputError(f"env must be an env id or a VecEnv, got {type(env).__name__}")
     from stable_baselines3.common.env_util import make_vec_env
 
     venv = make_vec_env(env, n_envs=n_envs, seed=seed)
+    check_state_space(venv.observation_space, env)
     return VecNormalize(venv, **normalize) if normalize is not None else venv
 
 
@@ -134,35 +133,20 @@ def install_beneath_normalize(venv: VecEnv, make_wrapper: Callable[[VecEnv], Vec
 def load_demonstrations(demonstrations: DemonstrationsLike, env_id: Optional[str], observation_space,
                         action_space, n_demonstrations: Optional[int] = None,
                         allow_other_env: bool = False) -> List:
-    """Expert trajectories from a list, a demonstration ``.npz`` or an env id (default: ``env_id``'s bundled
-    ones), checked against the env's spaces and, where they record one, its id.
+    """Expert trajectories from a list, a demonstration ``.npz``, a folder written by
+    ``imitation.data.serialize.save`` or a paper task's id (default: ``env_id``'s bundled ones), checked against
+    the env's spaces (flat Box observations only) and, where they record one, its id
+    (:func:`sb3_slil.experts.demonstrations.resolve_demonstrations`).
 
     :raises SLILInputError: one line naming the source and the shape or env id at fault.
     """
-    from sb3_slil.experts.demonstrations import load_demonstrations as bundled
-    from sb3_slil.experts.demonstrations import read_demonstrations, validate_trajectories
+    from sb3_slil.common.spaces import check_state_space
+    from sb3_slil.experts.demonstrations import resolve_demonstrations
 
-    if demonstrations is None:
-        if env_id is None:
-            raise SLILInputError("demonstrations= is needed for an env without a registered id")
-        demonstrations = env_id
-    where = "demonstrations"
-    if isinstance(demonstrations, (str, Path)):
-        where = f"demonstrations {demonstrations}"
-        if isinstance(demonstrations, Path) or str(demonstrations).endswith(".npz"):
-            trajectories = read_demonstrations(demonstrations, env_id, allow_other_env)
-        else:
-            check_same_env(str(demonstrations), env_id, f"demonstrations={demonstrations!r}", allow_other_env)
-            trajectories = bundled(str(demonstrations))
-    else:
-        trajectories = list(demonstrations)
-    trajectories = validate_trajectories(trajectories, where, observation_space, action_space)
-    if n_demonstrations is not None:
-        n = positive_int(n_demonstrations, "n_demonstrations")
-        if n > len(trajectories):
-            raise SLILInputError(f"n_demonstrations={n}, but the {where} hold {len(trajectories)} trajectories")
-        trajectories = trajectories[:n]
-    return trajectories
+    if observation_space is not None:
+        check_state_space(observation_space, env_id or "the env")
+    return resolve_demonstrations(demonstrations, env_id, observation_space, action_space, n_demonstrations,
+                                  allow_other_env)
 
 
 def imitation_logger(tensorboard_log: Optional[Union[str, Path]], verbose: int, name: str):

@@ -129,10 +129,33 @@ def slil_hyperparams_file() -> Path:
     return DATA_DIR / "hyperparams" / "slil.yml"
 
 
-def slil_config(env_id: str, path: Optional[Path] = None) -> ZooConfig:
-    """SLIL's entry for ``env_id`` in ``slil.yml`` (or ``path``), split as RL-Zoo splits it.
+#: the entry of an RL-Zoo file that an env without its own entry takes (slil.yml, dril.yml, pwil_ppo.yml have one)
+DEFAULT_ENTRY = "default"
+
+
+def entry_key(path: Path, env_id: Optional[str]) -> str:
+    """The key of ``path`` that ``env_id`` reads: its own entry, else :data:`DEFAULT_ENTRY`.
+
+    :raises SLILInputError: neither exists (naming both).
+    """
+    with open(path) as handle:
+        config = yaml.safe_load(handle)
+    if not isinstance(config, dict):
+        raise SLILInputError(f"{path}: not an RL-Zoo hyperparameter file (no mapping of env ids)")
+    if env_id is not None and env_id in config:
+        return env_id
+    if DEFAULT_ENTRY in config:
+        return DEFAULT_ENTRY
+    raise SLILInputError(f"{path}: no entry {env_id!r} and no {DEFAULT_ENTRY!r} entry")
+
+
+def slil_config(env_id: Optional[str], path: Optional[Path] = None) -> ZooConfig:
+    """SLIL's entry for ``env_id`` in ``slil.yml`` (or ``path``), split as RL-Zoo splits it: the env's own entry,
+    else (any env but the paper's tasks, or ``None`` for one without an id) the file's ``default`` entry, as
+    ``python -m rl_zoo3.train --algo slil`` reads it too (:mod:`sb3_slil.zoo`).
 
     :param env_id: the entry's key (the env id, ``sb3_slil/Reacher4-v0`` included).
     :param path: another file in RL-Zoo's format; default :func:`slil_hyperparams_file`.
     """
-    return zoo_config(Path(path) if path is not None else slil_hyperparams_file(), env_id)
+    path = Path(path) if path is not None else slil_hyperparams_file()
+    return zoo_config(path, entry_key(path, env_id))

@@ -218,12 +218,16 @@ def _read_fields(path: Path, names: Sequence[str]) -> dict:
 
 
 def read_demonstrations(path: Union[str, Path], env_id: Optional[str] = None,
-                        allow_other_env: bool = False) -> List[TrajectoryWithRew]:
+                        allow_other_env: bool = False, observation_space: Optional[gym.Space] = None,
+                        action_space: Optional[gym.Space] = None) -> List[TrajectoryWithRew]:
     """Read and validate a demonstration file; with ``env_id``, also check it was recorded on that env and fits
     that env's spaces.
 
     :param allow_other_env: accept a file recorded on another env than ``env_id`` (deliberate transfer; its
         spaces must still fit ``env_id``'s).
+    :param observation_space: the spaces the file must fit (with ``action_space``); default: those of
+        ``env_id`` (or of the env the file records), made with ``gym.make``.  A caller that holds the env passes
+        its spaces, so an env that ``gym.make`` cannot build here (a custom VecEnv) is no obstacle.
     :raises SLILInputError: one line naming the file and the field at fault.
     """
     path = Path(path)
@@ -256,12 +260,136 @@ def read_demonstrations(path: Union[str, Path], env_id: Optional[str] = None,
                                                   terminal=bool(fields["terminal"][i]), rews=r))
         except ValueError as exc:  # imitation's own checks, e.g. rewards that are not floats
             raise SLILInputError(f"{path}: trajectory {i} is not a valid imitation trajectory ({exc})") from None
-    return validate_trajectories(trajectories, str(path), env_id=env_id or recorded_on)
+    return validate_trajectories(trajectories, str(path), observation_space, action_space,
+                                 env_id=env_id or recorded_on)
+
+
+#: what ``demonstrations=`` takes, for messages
+DEMONSTRATION_SOURCES = ("a list of imitation trajectories, a .npz demonstration file (python -m sb3_slil.experts "
+                         "record) or a folder written by imitation.data.serialize.save")
+
+
+def read_imitation_folder(path: Union[str, Path], observation_space: Optional[gym.Space] = None,
+                          action_space: Optional[gym.Space] = None,
+                          env_id: Optional[str] = None) -> List[Trajectory]:
+    """Trajectories from a folder written by ``imitation.data.serialize.save`` (the Hugging Face ``datasets``
+    format ``imitation`` and its datasets on the Hub use), read without unpickling anything.
+
+    ``imitation.data.serialize.load`` reads the folder's Arrow tables (``datasets.load_from_disk``: JSON and
+    Arrow, no pickle).  Each step's ``infos`` are stored as jsonpickle strings, and decoding one can build any
+    Python object, so they are dropped unread: the trajectories come back with ``infos=None``.  (For a *file*,
+    ``serialize.load`` falls back to ``np.load(allow_pickle=True)``, so it is only ever called on folders.)
+    The folder records no env id: its shapes are checked against the spaces (or ``env_id``'s) only.
+
+    :raises SLILInputError: one line naming the folder and what is wrong.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise SLILInputError(f"{path}: no such folder of imitation demonstrations")
+    if not (path / "state.json").is_file() or not (path / "dataset_info.json").is_file():
+        raise SLILInputError(f"{path}: not a folder written by imitation.data.serialize.save (no state.json and "
+                             f"dataset_info.json)")
+    from imitation.data import serialize
+
+    try:
+        loaded = serialize.load(path)
+        trajectories = []
+        for i in range(len(loaded)):
+            t = loaded[i]  # arrays from the Arrow table; t.infos is imitation's lazy jsonpickle list, left unread
+            common = dict(obs=np.asarray(t.obs), acts=np.asarray(t.acts), infos=None, terminal=bool(t.terminal))
+            trajectories.append(TrajectoryWithRew(**common, rews=np.asarray(t.rews, dtype=np.float64))
+                                if isinstance(t, TrajectoryWithRew) else Trajectory(**common))
+    except SLILInputError:
+        raise
+    except Exception as exc:  # datasets' own errors, a damaged table, imitation's shape checks
+        raise SLILInputError(f"{path}: not readable as imitation demonstrations ({type(exc).__name__}: "
+                             f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+    return validate_trajectories(trajectories, str(path), observation_space, action_space, env_id)
+
+
+def no_bundled_demonstrations(env_id: Optional[str]) -> str:
+    """The message for an env without bundled demonstrations and none passed."""
+    if env_id is None:
+        return f"demonstrations= is needed for an env without a registered id: {DEMONSTRATION_SOURCES}"
+    return (f"{env_id} is not one of the paper's tasks, so no demonstrations ship for it: pass demonstrations= "
+            f"({DEMONSTRATION_SOURCES})")
+
+
+def resolve_demonstrations(demonstrations, env_id: Optional[str], observation_space: Optional[gym.Space] = None,
+                           action_space: Optional[gym.Space] = None, n: Optional[int] = None,
+                           allow_other_env: bool = False) -> List[Trajectory]:
+    """Expert trajectories however a caller names them, checked the same way for every learner.
+
+    :param demonstrations: a list (any iterable) of ``imitation`` trajectories; a path (``Path``, a string ending
+        in ``.npz``, or any string naming an existing file or folder): a demonstration ``.npz``
+        (:func:`read_demonstrations`) or a folder written by ``imitation.data.serialize.save``
+        (:func:`read_imitation_folder`); one of the paper's tasks (its bundled training demonstrations); or None:
+        ``env_id``'s bundled ones.
+    :param env_id: the env in use (``None``: an env without an id); a file that records another env is refused
+        unless ``allow_other_env``.
+    :param observation_space: the env's spaces (with ``action_space``), which the trajectories must fit.
+    :param n: the first ``n`` trajectories only.
+    :raises SLILInputError: one line naming the source and the field, shape or env id at fault.
+    """
+    if demonstrations is None:
+        if env_id is None or env_id not in TASKS:
+            raise SLILInputError(no_bundled_demonstrations(env_id))
+        demonstrations = env_id
+    where = "demonstrations"
+    if isinstance(demonstrations, (str, Path)):
+        where = f"demonstrations {demonstrations}"
+        path = Path(demonstrations)
+        if isinstance(demonstrations, Path) or str(demonstrations).endswith(".npz") or path.exists():
+            if path.is_dir():
+                trajectories = read_imitation_folder(path, observation_space, action_space, env_id)
+            else:
+                trajectories = read_demonstrations(path, env_id, allow_other_env, observation_space, action_space)
+        else:
+            name = str(demonstrations)
+            if name not in TASKS:
+                from sb3_slil.common.errors import UnknownTaskError
+
+                raise UnknownTaskError(f"unknown task {name!r} for demonstrations=, and no such file or folder: "
+                                       f"it takes {DEMONSTRATION_SOURCES}, or a task id of the paper's "
+                                       f"({', '.join(TASKS)})")
+            check_same_env(name, env_id, f"demonstrations={name!r}", allow_other_env)
+            trajectories = load_demonstrations(name)
+    else:
+        trajectories = list(demonstrations)
+    trajectories = validate_trajectories(trajectories, where, observation_space, action_space)
+    if n is not None:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise SLILInputError(f"n_demonstrations must be a positive integer, got {n!r}")
+        if n > len(trajectories):
+            raise SLILInputError(f"n_demonstrations={n}, but the {where} hold {len(trajectories)} trajectories")
+        trajectories = trajectories[: int(n)]
+    return trajectories
 
 
 def episode_modes(trajectories: Sequence[TrajectoryWithRew]) -> np.ndarray:
     """The mode of each trajectory (-1 where none was recorded)."""
     return np.asarray([t.infos[-1]["mode"] if t.infos is not None else -1 for t in trajectories])
+
+
+def check_recordable(env_id: str, has_expert: bool, out=None, writes: bool = True) -> None:
+    """Refuse, before any expert is loaded, a recording that cannot work: an env other than the paper's tasks
+    without an expert of the caller's own or without a file to write, or with observations other than a flat Box.
+
+    :raises SLILInputError: one line (an :class:`~sb3_slil.common.errors.UnknownTaskError` when no expert is
+        available) saying what to pass.
+    """
+    if env_id in TASKS:
+        return
+    from sb3_slil.common.errors import UnknownTaskError
+    from sb3_slil.common.spaces import check_state_space
+
+    if not has_expert:
+        raise UnknownTaskError(f"unknown task {env_id!r}: no expert ships for it, so pass your own (expert=; on "
+                               f"the command line --expert ZIP --algo ALGO)")
+    if writes and out is None:
+        raise SLILInputError(f"{env_id} is not one of the paper's tasks: say where to write its demonstrations "
+                             f"(out=; --out on the command line)")
+    check_state_space(_env_spaces(env_id, env_id)[0], env_id)
 
 
 def rollout_expert(env_id: str, n_episodes: int, seed: int, expert=None, deterministic: bool = True):
@@ -273,7 +401,7 @@ def rollout_expert(env_id: str, n_episodes: int, seed: int, expert=None, determi
 
     if n_episodes < 1:
         raise SLILInputError(f"--n-episodes must be at least 1, got {n_episodes}")
-    get_task(env_id)
+    check_recordable(env_id, expert is not None, writes=False)
     policy = load_expert(env_id if expert is None else expert, seed=seed) if not hasattr(expert, "predict") \
         else expert
     venv = DummyVecEnv([lambda: gym.make(env_id)])
@@ -292,7 +420,8 @@ def rollout_expert(env_id: str, n_episodes: int, seed: int, expert=None, determi
 
 def record_demonstrations(env_id: str, n_episodes: int, seed: int = TRAIN_SEED,
                           out: Optional[Union[str, Path]] = None, expert=None) -> Path:
-    """Record expert episodes to ``out`` (default: the bundled training split of ``env_id``)."""
+    """Record expert episodes to ``out`` (default: the bundled training split of ``env_id``, a paper task's)."""
+    check_recordable(env_id, expert is not None, out)
     trajectories, modes = rollout_expert(env_id, n_episodes, seed, expert)
     return save_demonstrations(out or bundled_path(env_id), env_id, trajectories, modes, seed)
 

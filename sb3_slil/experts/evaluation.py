@@ -1,13 +1,15 @@
 """Expert and random-policy returns on a task's mode-agnostic reward: the two ends of the paper's scaled return.
 
 ``measure_stats`` plays fresh episodes; ``expert_stats`` returns the bundled measurement (or measures once and
-caches when nothing is bundled).
+caches when nothing is bundled).  On an env other than the paper's tasks nothing is bundled: ``measure_stats``
+takes the caller's expert, and ``evaluate_learner`` scales returns by the ``reference`` returns it is given (none
+given: it reports the raw return, and ``scaled_return`` is None).
 """
 
 from __future__ import annotations
 
 import json
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -15,8 +17,9 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_slil.common.atomic import write_text_atomic
+from sb3_slil.common.errors import SLILInputError
 from sb3_slil.common.paths import DATA_DIR, cache_dir, slug
-from sb3_slil.tasks import get_task
+from sb3_slil.tasks import TASKS, get_task
 
 
 class RandomPolicy:
@@ -32,7 +35,7 @@ class RandomPolicy:
 
 def play(policy, env_id: str, n_episodes: int, seed: int, deterministic: bool = True) -> Dict[str, Any]:
     """Return mean/std, episode lengths and mode frequencies of ``policy`` over ``n_episodes`` in ``env_id``."""
-    task = get_task(env_id)
+    task = TASKS.get(env_id)
     venv = DummyVecEnv([lambda: gym.make(env_id)])
     venv.seed(seed)
     final_modes = []
@@ -48,7 +51,7 @@ def play(policy, env_id: str, n_episodes: int, seed: int, deterministic: bool = 
         "mean": float(np.mean(returns)), "std": float(np.std(returns)), "episodes": len(returns),
         "mean_length": float(np.mean(lengths)), "seed": seed,
     }
-    if task.multimodal:
+    if task is not None and task.multimodal:
         from sb3_slil.metrics import mode_frequencies
 
         result["mode_frequencies"] = mode_frequencies(final_modes, len(task.modes)).round(4).tolist()
@@ -56,10 +59,14 @@ def play(policy, env_id: str, n_episodes: int, seed: int, deterministic: bool = 
 
 
 def measure_stats(env_id: str, n_episodes: int = 50, seed: int = 1000, expert=None) -> Dict[str, Any]:
-    """Expert (deterministic, as it records demonstrations) and uniform-random returns over fresh episodes."""
+    """Expert (deterministic, as it records demonstrations) and uniform-random returns over fresh episodes.
+
+    :param expert: anything with SB3's ``predict``; default: the bundled expert of a paper task (any other env
+        needs the caller's, e.g. :func:`sb3_slil.experts.storage.load_sb3_expert`)."""
     from sb3_slil.experts.storage import load_expert
 
-    get_task(env_id)
+    if expert is None:
+        get_task(env_id)
     expert = expert if expert is not None else load_expert(env_id, seed=seed)
     env = gym.make(env_id)
     random_policy = RandomPolicy(env.action_space, seed)
@@ -100,7 +107,8 @@ def expert_stats(env_id: str, n_episodes: Optional[int] = None) -> Dict[str, Any
 NEAR_TARGET = 0.05
 
 
-def evaluate_learner(policy, env_id: str, n_episodes: int, seed: int, normalizer=None) -> Dict[str, Any]:
+def evaluate_learner(policy, env_id: str, n_episodes: int, seed: int, normalizer=None,
+                     reference: Optional[Sequence[float]] = None) -> Dict[str, Any]:
     """The one evaluation of a learner: deterministic actions, the env's true reward, fresh episodes.
 
     Episode ``e`` starts from ``env.reset(seed=seed + e)``, so the caller chooses env seeds that no training run
@@ -112,7 +120,12 @@ def evaluate_learner(policy, env_id: str, n_episodes: int, seed: int, normalizer
     :param seed: env seed of the first episode; episode ``e`` uses ``seed + e``.
     :param normalizer: the ``VecNormalize`` the policy was trained behind (its observation statistics are
         applied, never updated: ``training`` is off while evaluating), or None for raw observations.
-    :return: ``mean_return``, ``std_return``, ``scaled_return`` (expert 1, random 0; bundled statistics),
+    :param reference: (expert return, random return) that scale the return; default: a paper task's bundled
+        statistics (:func:`expert_stats`).  On any other env without it, ``scaled_return`` is None and the raw
+        return is all there is (``python -m sb3_slil.experts stats --env ENV --expert ZIP --algo ALGO`` measures
+        the two).
+    :return: ``mean_return``, ``std_return``, ``scaled_return`` (expert 1, random 0; bundled statistics or
+        ``reference``),
         ``mean_length``, ``episodes``, ``seeds`` (first, last); for multi-modal tasks ``mode_frequencies`` (share
         of episodes ending in each mode); for Reacher tasks ``final_distance`` (mean distance of the fingertip to
         the nearest target at the end of an episode, m) and ``near_target`` (share of episodes ending within
@@ -120,7 +133,12 @@ def evaluate_learner(policy, env_id: str, n_episodes: int, seed: int, normalizer
     """
     from sb3_slil.metrics import mode_frequencies, scaled_return
 
-    task = get_task(env_id)
+    task = TASKS.get(env_id)
+    if reference is not None:
+        if len(reference) != 2 or not all(isinstance(r, (int, float)) and np.isfinite(r) for r in reference) \
+                or reference[0] == reference[1]:
+            raise SLILInputError(f"reference must be (expert return, random return), two different finite "
+                                 f"numbers, got {reference!r}")
     if n_episodes < 1:
         raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
     was_training = getattr(normalizer, "training", None)
@@ -152,13 +170,16 @@ def evaluate_learner(policy, env_id: str, n_episodes: int, seed: int, normalizer
         env.close()
         if normalizer is not None:
             normalizer.training = was_training
-    stats = expert_stats(env_id)
+    if reference is None and task is not None:
+        stats = expert_stats(env_id)
+        reference = stats["expert"]["mean"], stats["random"]["mean"]
+    scaled = None if reference is None else float(scaled_return(np.mean(returns), *map(float, reference)))
     result: Dict[str, Any] = {
         "mean_return": float(np.mean(returns)), "std_return": float(np.std(returns)),
-        "scaled_return": float(scaled_return(np.mean(returns), stats["expert"]["mean"], stats["random"]["mean"])),
+        "scaled_return": scaled,
         "mean_length": float(np.mean(lengths)), "episodes": n_episodes, "seeds": (seed, seed + n_episodes - 1),
     }
-    if task.multimodal:
+    if task is not None and task.multimodal:
         result["mode_frequencies"] = mode_frequencies(final_modes, len(task.modes)).round(4).tolist()
     if targets is not None:
         result["final_distance"] = float(np.mean(distances))

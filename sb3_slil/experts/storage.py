@@ -135,3 +135,79 @@ def _mode_files(directory: Path, manifest_path: Path, k: int, mode: dict) -> Tup
     if not model_path.is_file():
         raise SLILInputError(f"{manifest_path}: mode {k} model {model_path} is missing")
     return model_path, normalization
+
+
+#: RL-Zoo's names of the SB3 and sb3-contrib algorithms a user's own expert zip may hold (``--algo``)
+SB3_ALGOS = ("a2c", "ars", "crossq", "ddpg", "dqn", "ppo", "qrdqn", "sac", "td3", "tqc", "trpo")
+
+
+def sb3_algorithm(name: str) -> type:
+    """The algorithm class of RL-Zoo's name ``name`` (one of :data:`SB3_ALGOS`)."""
+    if name not in SB3_ALGOS:
+        raise SLILInputError(f"unknown algorithm {name!r}; known: {', '.join(SB3_ALGOS)}")
+    import sb3_contrib
+    import stable_baselines3
+
+    module = sb3_contrib if name in ("ars", "crossq", "qrdqn", "tqc", "trpo") else stable_baselines3
+    return getattr(module, {"crossq": "CrossQ", "qrdqn": "QRDQN"}.get(name, name.upper()))
+
+
+def rl_zoo_vecnormalize(model_path: Path) -> Optional[Path]:
+    """Where RL-Zoo keeps the VecNormalize statistics of the model it saved as ``model_path``
+    (``logs/<algo>/<env>_<n>/<env>.zip`` beside ``.../<env>/vecnormalize.pkl``), if that file exists."""
+    candidate = model_path.with_suffix("") / "vecnormalize.pkl"
+    return candidate if candidate.is_file() else None
+
+
+def load_sb3_expert(path: Union[str, Path], algo: str, seed: int = 0, device: str = "cpu", safe: bool = True,
+                    vecnormalize: Optional[Union[str, Path]] = None) -> Expert:
+    """A user's own SB3 model zip (RL-Zoo's ``logs/sac/Pendulum-v1_1/Pendulum-v1.zip``, or any ``model.save``)
+    as an :class:`Expert`, which callers give raw observations.
+
+    :param algo: the algorithm that saved it, by RL-Zoo's name (:data:`SB3_ALGOS`).
+    :param safe: rebuild the model from the zip's plain-JSON description (what sb3_slil's own zips carry),
+        unpickling nothing; a zip saved by SB3 itself has none and is refused.  ``False`` uses SB3's pickled load,
+        which runs whatever code the zip carries: only for a zip you made or trust.
+    :param vecnormalize: SB3's pickled ``VecNormalize`` file the expert was trained behind (RL-Zoo's
+        ``vecnormalize.pkl``), whose observation statistics are applied; ``safe=False`` only, as it is a pickle.
+        Default: the one RL-Zoo saved beside ``path``, if any (and refused, naming it, when ``safe``).
+    :raises SLILInputError: one line naming the file (missing, not a zip, no description, another algorithm).
+    """
+    from sb3_slil.common.safe_zip import MissingDescription, load_model
+
+    path = Path(path)
+    if not path.is_file() and path.with_suffix(".zip").is_file():
+        path = path.with_suffix(".zip")
+    if not path.is_file():
+        raise SLILInputError(f"{path}: no such expert zip")
+    cls = sb3_algorithm(algo)
+    found = rl_zoo_vecnormalize(path) if vecnormalize is None else Path(vecnormalize)
+    if safe:
+        if found is not None:
+            raise SLILInputError(f"{path}: its VecNormalize statistics {found} are a pickle, which a safe load "
+                                 f"never reads; only if you trust where they came from, load with safe=False")
+        try:
+            model = load_model(cls, path, device=device)
+        except MissingDescription as exc:
+            raise MissingDescription(exc.path, "load it with safe=False (--unsafe-pickle)") from None
+    else:
+        try:
+            model = cls.load(path, device=device)
+        except Exception as exc:  # a zip of another algorithm, a damaged file: SB3's own errors
+            first = str(exc).splitlines()[0] if str(exc) else ""
+            raise SLILInputError(f"{path}: not a {cls.__name__} model that Stable-Baselines3 can load "
+                                 f"({type(exc).__name__}: {first})") from None
+    normalizer = None
+    if found is not None:
+        if not found.is_file():
+            raise SLILInputError(f"{found}: no such VecNormalize file")
+        import pickle
+
+        with open(found, "rb") as handle:  # SB3's VecNormalize.load unpickles the same way (safe=False only)
+            venv = pickle.load(handle)
+        if not isinstance(venv, VecNormalize):
+            raise SLILInputError(f"{found}: not a VecNormalize file (a pickled {type(venv).__name__})")
+        if venv.norm_obs:
+            normalizer = ObservationNormalizer(np.asarray(venv.obs_rms.mean), np.asarray(venv.obs_rms.var),
+                                               float(venv.clip_obs), float(venv.epsilon))
+    return Expert([ExpertComponent(model, normalizer)], [1.0], seed=seed)

@@ -22,8 +22,12 @@ def _parser() -> ArgumentParser:
     parser = ArgumentParser(prog="python -m sb3_slil.flows", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    train = sub.add_parser("train", help="fit a flow to the bundled training demonstrations of a task")
-    train.add_argument("--env", required=True, help="task id, e.g. Walker2d-v4")
+    train = sub.add_parser("train", help="fit a flow to demonstrations: a task's bundled ones, or your own file "
+                                         "(--demonstrations) for any env")
+    train.add_argument("--env", required=True, help="env id, e.g. Walker2d-v4 or Pendulum-v1")
+    train.add_argument("--demonstrations", type=Path, default=None,
+                       help="a demonstration .npz (python -m sb3_slil.experts record) or a folder written by "
+                            "imitation.data.serialize.save (default: the task's bundled training demonstrations)")
     train.add_argument("--variant", choices=VARIANTS, default="dcnf",
                        help="the flow's settings (sb3_slil.flows.presets); the options below override them")
     train.add_argument("--n-trajectories", type=positive_int, default=None,
@@ -49,7 +53,10 @@ def _parser() -> ArgumentParser:
     evaluate.add_argument("path", type=Path)
     evaluate.add_argument("--env", required=True)
     evaluate.add_argument("--n-test", type=positive_int, default=50,
-                          help="held-out trajectories (regenerated, cached)")
+                          help="held-out trajectories (regenerated from a task's bundled expert, cached)")
+    evaluate.add_argument("--demonstrations", type=Path, default=None,
+                          help="held-out demonstrations of your own (.npz or an imitation folder) instead; needed "
+                               "for an env other than the paper's tasks")
     evaluate.add_argument("--emd-points", type=positive_int, default=2000)
     evaluate.add_argument("--allow-other-env", action="store_true",
                           help="evaluate a flow made for another task on this one's states")
@@ -59,6 +66,32 @@ def _parser() -> ArgumentParser:
     return parser
 
 
+def _demonstrations(args, split: str, n):
+    """``--demonstrations`` (checked against ``--env``'s spaces and env id), else the task's bundled ``split``."""
+    import gymnasium as gym
+
+    from sb3_slil.common.spaces import check_state_space
+    from sb3_slil.experts.demonstrations import load_demonstrations, resolve_demonstrations
+
+    if args.demonstrations is None:
+        from sb3_slil.tasks import TASKS
+
+        if args.env not in TASKS:
+            raise SLILInputError(f"{args.env} is not one of the paper's tasks, so no demonstrations ship for it: "
+                                 f"pass --demonstrations (a .npz from `python -m sb3_slil.experts record`, or a "
+                                 f"folder written by imitation.data.serialize.save)")
+        return load_demonstrations(args.env, split, n)
+    try:
+        env = gym.make(args.env)
+    except Exception as exc:  # gymnasium's NameNotFound, missing dependencies
+        raise SLILInputError(f"--env {args.env}: cannot make it ({type(exc).__name__}: {exc})") from None
+    spaces = env.observation_space, env.action_space
+    env.close()
+    check_state_space(spaces[0], args.env)
+    return resolve_demonstrations(args.demonstrations, args.env, *spaces, n=n,
+                                  allow_other_env=getattr(args, "allow_other_env", False))
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     return run_command(lambda: _run(args))
@@ -66,13 +99,16 @@ def main(argv=None) -> int:
 
 def _run(args) -> None:
     if args.command == "train":
-        from sb3_slil.experts.demonstrations import load_demonstrations
         from sb3_slil.flows.cnf import SolverConfig
         from sb3_slil.flows.dcnf import DCNF
+        from sb3_slil.flows.fitted import check_enough_states
         from sb3_slil.metrics import trajectory_groups, trajectory_states
 
-        trajectories = load_demonstrations(args.env, "train", args.n_trajectories)
+        trajectories = _demonstrations(args, "train", args.n_trajectories)
         states = trajectory_states(trajectories, include_last=True)
+        if args.demonstrations is not None:
+            check_enough_states(len(states), states.shape[1], f"{args.demonstrations} ({len(trajectories)} "
+                                                              f"trajectories)")
         flow = DCNF(states.shape[1], variant=args.variant, hidden_dims=args.hidden,
                     sigma_start=args.sigma_start,
                     solver=None if args.steps is None else SolverConfig("rk4", n_steps=args.steps),
@@ -87,20 +123,20 @@ def _run(args) -> None:
               f"{flow.training_summary['best_val_log_prob']:.3f})")
     elif args.command == "evaluate":
         from sb3_slil.common.env_ids import check_same_env
-        from sb3_slil.experts.demonstrations import load_demonstrations
         from sb3_slil.flows.dcnf import DCNF
         from sb3_slil.metrics import evaluate_flow, trajectory_states
 
         flow = DCNF.load(args.path)
         check_same_env(flow.env_id, args.env, f"flow {args.path}", args.allow_other_env,
                        override="--allow-other-env")
-        states = trajectory_states(load_demonstrations(args.env, "test", args.n_test), include_last=True)
+        test = _demonstrations(args, "test", None if args.demonstrations is not None else args.n_test)
+        states = trajectory_states(test, include_last=True)
         if states.shape[1] != flow.dim:
             raise SLILInputError(f"{args.path}: flow is for {flow.dim}-dimensional states, {args.env} has "
                                  f"{states.shape[1]}")
         result = evaluate_flow(flow, states, args.emd_points,
                                metrics=("test_log_prob", "latent_w1_sum", "latent_emd"))
-        print(json.dumps({"env_id": args.env, "test_trajectories": args.n_test, "test_states": len(states),
+        print(json.dumps({"env_id": args.env, "test_trajectories": len(test), "test_states": len(states),
                           "test_log_likelihood": result["test_log_prob"], "latent_w1_sum": result["latent_w1_sum"],
                           "latent_emd": result["latent_emd"], "emd_points": args.emd_points}, indent=2))
     else:

@@ -8,6 +8,7 @@ fewer (``n_trajectories=N``) must not get a density estimated from more expert d
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 from typing import Optional
 
@@ -24,7 +25,13 @@ def pretrained_path(env_id: str, n_trajectories: Optional[int] = None) -> Path:
     is cached."""
     if n_trajectories is None:
         return DATA_DIR / "flows" / f"{slug(env_id)}-dcnf.zip"
-    return cache_dir() / "flows" / f"{slug(env_id)}-first{int(n_trajectories)}-dcnf.zip"
+    # keyed by the demonstrations it is fitted to: re-recorded demonstrations (a retrained expert) never meet
+    # a flow cached from the old ones
+    from sb3_slil.experts.demonstrations import bundled_path
+
+    demonstrations = bundled_path(env_id)
+    digest = hashlib.sha256(demonstrations.read_bytes()).hexdigest()[:12] if demonstrations.is_file() else "none"
+    return cache_dir() / "flows" / f"{slug(env_id)}-first{int(n_trajectories)}-{digest}-dcnf.zip"
 
 
 def train_pretrained(env_id: str, n_trajectories: Optional[int] = None, n_iterations: int = PRETRAINED_ITERATIONS,

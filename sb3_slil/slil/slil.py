@@ -35,6 +35,8 @@ from sb3_slil.common.env_ids import check_same_env, env_id_of
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.common.imitation_ppo import ImitationPPO
 from sb3_slil.common.safe_zip import SafeSaveLoad
+from sb3_slil.common.spaces import check_state_space
+from sb3_slil.flows.fitted import check_flow_kwargs
 from sb3_slil.rewards import DEFAULT_REWARD, check_reward_mode
 from sb3_slil.slil.buffers import DeferredRewardRolloutBuffer
 from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
@@ -75,9 +77,12 @@ class SLIL(SafeSaveLoad, ImitationPPO):
     :param policy: as PPO (``"MlpPolicy"``, ...).
     :param env: as PPO.  Its VecEnv gets a :class:`~sb3_slil.wrappers.VecDCNFRewardWrapper` installed beneath any
         ``VecNormalize``, so the flow scores raw states and the policy sees normalized ones.
-    :param demonstrations: expert trajectories (``imitation`` ``Trajectory`` list), a demonstration file, or an
-        env id (its bundled training demonstrations); default: the env's id.
-    :param flow: a ``DCNF``, a flow zip, or an env id (its pretrained flow); default: the env's id.
+    :param demonstrations: expert trajectories (``imitation`` ``Trajectory`` list), a demonstration ``.npz``, a
+        folder written by ``imitation.data.serialize.save``, or one of the paper's tasks (its bundled training
+        demonstrations); default: the env's bundled ones (paper tasks only; any other env needs them passed).
+    :param flow: a ``DCNF``, a flow zip, or an env id (its pretrained flow).  Default: a paper task's bundled
+        flow; for any other env (or with ``flow_kwargs``) a DCNF fitted on the demonstrations' states, once, and
+        cached by a fingerprint of states and settings (:func:`sb3_slil.flows.fitted.fit_for_demonstrations`).
     :param lambda_gate: λ of Eq. 4: the density reward (and an env rollout) in iterations i with i mod λ == 0.
     :param bc_coef: weight of the BC term.
     :param bc_batch_size: expert pairs per BC gradient step in an iteration whose gate is closed (BC alone).  With
@@ -96,6 +101,9 @@ class SLIL(SafeSaveLoad, ImitationPPO):
         PPO's minibatches would have carried, and no flow is loaded.
     :param allow_other_env: accept demonstrations or a flow recorded on another env id than ``env``'s
         (deliberate transfer between tasks with the same spaces; a warning instead of an error).
+    :param flow_kwargs: without ``flow=``, fit the flow on the demonstrations with these changes to the default
+        fit (keys of :data:`sb3_slil.flows.fitted.DEFAULT_SETTINGS`, e.g. ``{"n_iterations": 500}``, and
+        ``progress_bar``), on a paper task too (``{}``: the default fit).  Plain JSON, saved with the model.
     :param ppo_kwargs: everything else is PPO's.
     """
 
@@ -108,8 +116,8 @@ class SLIL(SafeSaveLoad, ImitationPPO):
                  bc_steps: Optional[int] = None, n_demonstrations: Optional[int] = None,
                  reward: str = DEFAULT_REWARD, reward_min: Optional[float] = None,
                  reward_max: Optional[float] = None, absorbing: Optional[bool] = None,
-                 use_density_reward: bool = True, allow_other_env: bool = False, _init_setup_model: bool = True,
-                 **ppo_kwargs):
+                 use_density_reward: bool = True, allow_other_env: bool = False,
+                 flow_kwargs: Optional[Dict[str, Any]] = None, _init_setup_model: bool = True, **ppo_kwargs):
         ppo_kwargs.setdefault("rollout_buffer_class", DeferredRewardRolloutBuffer)
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)
         self.lambda_gate, self.bc_coef, self.bc_batch_size, self.bc_steps = lambda_gate, bc_coef, bc_batch_size, \
@@ -117,6 +125,7 @@ class SLIL(SafeSaveLoad, ImitationPPO):
         self.n_demonstrations, self.reward = n_demonstrations, reward
         self.reward_min, self.reward_max, self.absorbing = reward_min, reward_max, absorbing
         self.use_density_reward, self.allow_other_env = use_density_reward, allow_other_env
+        self.flow_kwargs = flow_kwargs
         self._check_settings()
         self.demonstrations, self.flow = demonstrations, flow
         self.slil_iteration = 0
@@ -140,8 +149,17 @@ class SLIL(SafeSaveLoad, ImitationPPO):
         self.reward = check_reward_mode(self.reward)
         self.use_density_reward = bool(self.use_density_reward)
         self.allow_other_env = bool(self.allow_other_env)
+        self.flow_kwargs = check_flow_kwargs(self.flow_kwargs)
 
     # ------------------------------------------------------------------------------------------------- set-up
+    @staticmethod
+    def _wrap_env(env, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
+        """SB3's (env id or env to VecEnv), then the one check of the observation space: flat Box only, refused
+        in one line before SB3 or the flow meet anything else (construction, ``load(env=)``, ``set_env``)."""
+        # the env's own space: SB3's wrapping would already have transposed an image one
+        check_state_space(env.observation_space, env_id_of(env) or "the env")
+        return ImitationPPO._wrap_env(env, verbose, monitor_wrapper)
+
     def _setup_model(self) -> None:
         super()._setup_model()
         if self.env is not None:
@@ -150,14 +168,11 @@ class SLIL(SafeSaveLoad, ImitationPPO):
     def _setup_imitation(self, env: VecEnv) -> None:
         """Load and check the demonstrations and the flow, and install the reward wrapper on ``env``."""
         env_id = env_id_of(env)
-        demonstrations = self.demonstrations if self.demonstrations is not None else env_id
-        flow = self.flow if self.flow is not None else env_id
-        if demonstrations is None or (flow is None and self.use_density_reward):
-            raise SLILInputError("SLIL needs demonstrations= and flow= for an env without a registered id")
-        self._expert_obs, self._expert_acts = self._load_demonstrations(demonstrations, env_id)
+        flow = self.flow
+        self._expert_obs, self._expert_acts = self._load_demonstrations(self.demonstrations, env_id)
         self.reward_wrapper = None
         if self.use_density_reward:
-            self._install_reward(env, flow)
+            self._install_reward(env, flow)  # flow None: the default flow (see _default_flow)
             flow_env = self.reward_wrapper.reward_fn.flow.env_id
             check_same_env(flow_env, env_id, f"flow {flow!r}" if isinstance(flow, (str, Path)) else "the flow",
                            self.allow_other_env)
@@ -167,33 +182,32 @@ class SLIL(SafeSaveLoad, ImitationPPO):
                 self.reward_wrapper.score_pending
 
     def _load_demonstrations(self, demonstrations, env_id: Optional[str]):
-        """Expert (obs, acts) arrays, checked the same way however they arrive (file, env id or list)."""
-        from sb3_slil.experts.demonstrations import (
-            load_demonstrations,
-            read_demonstrations,
-            validate_trajectories,
-        )
+        """Expert (obs, acts) arrays, checked the same way however they arrive (list, file, folder or env id;
+        :func:`sb3_slil.experts.demonstrations.resolve_demonstrations`).  The trajectories are kept (never saved)
+        for a flow that is fitted on them."""
+        from sb3_slil.experts.demonstrations import resolve_demonstrations
 
-        where = "demonstrations"
-        if isinstance(demonstrations, (str, Path)):
-            where = f"demonstrations {demonstrations}"
-            if isinstance(demonstrations, Path) or str(demonstrations).endswith(".npz"):
-                trajectories = read_demonstrations(demonstrations, env_id, self.allow_other_env)
-            else:
-                trajectories = load_demonstrations(str(demonstrations))
-                check_same_env(str(demonstrations), env_id, f"demonstrations={demonstrations!r}",
-                               self.allow_other_env)
-        else:
-            trajectories = list(demonstrations)
-        trajectories = validate_trajectories(trajectories, where, self.observation_space, self.action_space)
-        if self.n_demonstrations is not None:
-            if self.n_demonstrations > len(trajectories):
-                raise SLILInputError(f"n_demonstrations={self.n_demonstrations}, but the {where} hold "
-                                     f"{len(trajectories)} trajectories")
-            trajectories = trajectories[: self.n_demonstrations]
+        trajectories = resolve_demonstrations(demonstrations, env_id, self.observation_space, self.action_space,
+                                              self.n_demonstrations, self.allow_other_env)
+        self._demonstration_trajectories = trajectories
         obs = np.concatenate([t.obs[:-1] for t in trajectories]).astype(np.float32)
         acts = np.concatenate([t.acts for t in trajectories])
         return obs, acts
+
+    def _default_flow(self, env_id: Optional[str]):
+        """The flow when none is given: a paper task's bundled one (its id; with ``n_demonstrations``, the one of
+        those first N bundled trajectories), else — any other env, or ``flow_kwargs`` given — a DCNF fitted on
+        the demonstrations, cached by fingerprint (fitted once; prints one line either way)."""
+        from sb3_slil.tasks import TASKS
+
+        if env_id in TASKS and self.flow_kwargs is None:
+            return env_id
+        from sb3_slil.flows.fitted import fit_for_demonstrations
+
+        why = (f"flow_kwargs={self.flow_kwargs} given" if env_id in TASKS else
+               f"no flow= given and {env_id or 'the env'} has no bundled flow")
+        return fit_for_demonstrations(self._demonstration_trajectories, env_id, self.flow_kwargs, self.device,
+                                      why=why)
 
     def _install_reward(self, env: VecEnv, flow) -> None:
         """Put the density reward beneath VecNormalize (RL-Zoo adds it above the env wrappers).
@@ -210,6 +224,8 @@ class SLIL(SafeSaveLoad, ImitationPPO):
             if isinstance(inner, VecNormalize):
                 holder = inner
             inner = inner.venv
+        if flow is None:
+            flow = self._default_flow(env_id_of(env))
         deferred = issubclass(self.rollout_buffer_class, DeferredRewardRolloutBuffer)
         wrapper_args = dict(flow=flow, reward=self.reward, reward_min=self.reward_min, reward_max=self.reward_max,
                             absorbing=self.absorbing, device=self.device, deferred=deferred,
@@ -232,7 +248,7 @@ class SLIL(SafeSaveLoad, ImitationPPO):
     def _excluded_save_params(self) -> List[str]:
         # expert data and the flow stay out of the zip; SLIL.load(path, env, demonstrations=..., flow=...)
         return [*super()._excluded_save_params(), "demonstrations", "flow", "reward_wrapper", "_expert_obs",
-                "_expert_acts", "_fused_bc", "_fused_bc_losses"]
+                "_expert_acts", "_demonstration_trajectories", "_fused_bc", "_fused_bc_losses"]
 
     # ------------------------------------------------------------------------------------------------- loop
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
