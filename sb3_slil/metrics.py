@@ -55,12 +55,6 @@ def emd(a: np.ndarray, b: np.ndarray, n_points: int = EMD_POINTS, seed: int = 0)
     return float(ot.emd2(np.full(len(a), 1 / len(a)), np.full(len(b), 1 / len(b)), cost, numItermax=10_000_000))
 
 
-def state_emd(expert_states: np.ndarray, learner_states: np.ndarray, n_points: int = EMD_POINTS,
-              seed: int = 0) -> float:
-    """EMD between expert and learner state distributions (paper Fig. 1h, 8)."""
-    return emd(expert_states, learner_states, n_points, seed)
-
-
 def latent_emd(flow, states: np.ndarray, n_points: int = EMD_POINTS, seed: int = 0) -> float:
     """EMD between the flow's latents of held-out states and as many N(0, I) samples (paper Table 1)."""
     rng = np.random.default_rng(seed)

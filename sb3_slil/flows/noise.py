@@ -55,11 +55,6 @@ class NoiseSchedule:
         self.variant, self.sigma_start, self.n_iterations = variant, sigma_start, n_iterations
         self.sigma_input_weight = sigma_input_weight
 
-    @property
-    def conditions_flow(self) -> bool:
-        """Whether σ is an input of the ODE function (SoftFlow)."""
-        return self.variant == "softflow"
-
     def sigma(self, iteration: int, batch_size: int, generator: Optional[torch.Generator] = None,
               device: str | torch.device = "cpu") -> torch.Tensor:
         """Per-sample noise levels, shape (batch, 1), for 1-based ``iteration``."""
