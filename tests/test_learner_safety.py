@@ -198,13 +198,12 @@ def test_a_resumed_runner_cell_unpickles_nothing(method, task, tmp_path, no_unpi
 
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
     from runner.cells import Cell
-    from runner.train import train_learner_cell, train_slil_cell
+    from runner.train import train_learner_cell
 
     overrides = {k: v for k, v in TINY[method].items() if not (method == "slil" and k == "n_envs")}
     cell = Cell.make("comparison", task, method, 2, 0, 128, overrides)
-    train = train_slil_cell if method == "slil" else train_learner_cell
     if method == "slil":
         # SLIL's default flow for n_demonstrations=2 would be fitted first (minutes); the bundled one will do
         cell = Cell.make("ablation", task, method, None, 0, 128, {**overrides, "n_envs": 1})
-    rows = train(cell, tmp_path, 64, 1)
+    rows = train_learner_cell(cell, tmp_path, 64, 1)
     assert [r["env_steps"] for r in rows] == [64, 128]  # the second chunk reopened the first's checkpoint

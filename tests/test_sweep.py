@@ -186,8 +186,12 @@ def test_smoke_through_a_local_ray_instance_gives_the_same_rows(tmp_path, uninte
 
 
 def test_slil_cells_read_slil_yml_as_rl_zoo_does_normalize_included():
-    from runner.train import slil_setup
+    """Every SLIL-family cell is make_learner("slil") with its learner's kwargs: the ablation's "slil" is the
+    comparison's, both built from slil.yml as RL-Zoo reads it."""
+    from runner.train import learner_of
 
+    from sb3_slil.baselines import env_settings
+    from sb3_slil.baselines.common import ppo_settings
     from sb3_slil.common.zoo_config import slil_config, slil_hyperparams_file
     from sb3_slil.zoo import HYPERPARAMS
 
@@ -196,10 +200,14 @@ def test_slil_cells_read_slil_yml_as_rl_zoo_does_normalize_included():
     assert hopper.normalize_kwargs == {"norm_obs": True, "norm_reward": False, "gamma": 0.99}
     assert "normalize" not in hopper.algo_kwargs and "n_envs" not in hopper.algo_kwargs
     assert slil_config("CartPole-v1").normalize_kwargs is None and slil_config("CartPole-v1").n_envs == 8
-    kwargs, n_envs, normalize = slil_setup(Cell.make("e", "Hopper-v4", "slil", 4, 0, 10, {"lambda_gate": 3,
-                                                                                          "n_envs": 2}))
-    assert kwargs["lambda_gate"] == 3 and kwargs["n_demonstrations"] == 4 and kwargs["n_steps"] == 512
-    assert n_envs == 2 and normalize == hopper.normalize_kwargs
+    ablation = Cell.make("ablation", "Hopper-v4", "density_only", 4, 0, 10, {"lambda_gate": 3, "n_envs": 2})
+    method, kwargs = learner_of(ablation)
+    assert (method, kwargs) == ("slil", {"bc_coef": 0.0, "lambda_gate": 3, "n_envs": 2})
+    assert learner_of(Cell.make("comparison", "Hopper-v4", "slil", 4, 0, 10)) == learner_of(
+        Cell.make("ablation", "Hopper-v4", "slil", 4, 0, 10))
+    assert env_settings(method, "Hopper-v4", **kwargs) == (2, hopper.normalize_kwargs)
+    settings, _, _ = ppo_settings("Hopper-v4", kwargs, keep_slil_keys=True)
+    assert settings["lambda_gate"] == 3 and settings["bc_coef"] == 0.0 and settings["n_steps"] == 512
 
 
 def _copy_rows_from_before_the_runner(name, folder):
@@ -229,14 +237,15 @@ def test_first_result_report_keeps_the_rows_from_before_the_runner(tmp_path):
 
 def test_every_ablation_name_is_a_runner_method():
     """The ablation experiment names its learners by sb3_slil.slil.ABLATIONS; the runner must resolve each."""
-    from runner.train import method_kwargs
+    from runner.train import learner_of
 
     from sb3_slil.slil import ABLATIONS
 
     for name, kwargs in ABLATIONS.items():
-        assert method_kwargs(name) == kwargs
-    with pytest.raises(ValueError, match="unknown SLIL-family method 'bc'; known: bc_only, density_only, slil"):
-        method_kwargs("bc")
+        assert learner_of(Cell.make("ablation", "Hopper-v4", name, 4, 0, 10)) == ("slil", kwargs)
+    assert learner_of(Cell.make("comparison", "Hopper-v4", "bc", 4, 0, 0)) == ("bc", {})
+    with pytest.raises(ValueError, match="unknown method 'bogus'; known: bc, bc_only, density_only, dril"):
+        learner_of(Cell.make("ablation", "Hopper-v4", "bogus", 4, 0, 10))
 
 
 def test_density_and_pretrained_flows_grids_and_cell_ids_are_stable():
@@ -506,19 +515,14 @@ def test_a_cell_with_a_replay_buffer_keeps_it_from_chunk_to_chunk(tmp_path, meth
     GPRIL must go on with every transition of the 2 chunks of 128 env steps, not with a fresh buffer each chunk."""
     import importlib.util
 
-    from runner.train import train_learner_cell
-
-    from sb3_slil.baselines import load_learner
-    from sb3_slil.experts.training import ModeRun, restore_replay_buffer
+    from runner.train import last_checkpoint, reopen_learner, train_learner_cell
 
     spec = importlib.util.spec_from_file_location("baseline_settings", Path(__file__).parent / "test_baselines.py")
     tiny = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tiny)
     cell = Cell.make("comparison", task, method, 2, 0, 256, tiny.TINY[method])
     assert [r["env_steps"] for r in train_learner_cell(cell, tmp_path, 128, 2)] == [128, 256]
-    latest = ModeRun(tmp_path / "run").latest
-    learner = load_learner(method, latest / "model.zip", device="cpu")
-    assert restore_replay_buffer(learner, latest)
+    learner = reopen_learner(cell, last_checkpoint(tmp_path), seed=0)  # as the next chunk, or an experiment
     buffer = learner.replay_buffer if method == "pwil" else learner.replay
     assert (buffer.size() if method == "pwil" else len(buffer)) == transitions
 

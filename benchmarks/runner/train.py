@@ -1,4 +1,5 @@
-"""The SLIL-family cell function: train through the library exactly as RL-Zoo would, evaluate, checkpoint, resume.
+"""The cell functions of trained learners: build through ``make_learner`` (SLIL from ``slil.yml`` as RL-Zoo reads
+it, like every PPO-based method), evaluate, checkpoint, reopen through ``load_learner``.
 
 Every chunk of ``eval_every`` env steps starts from the last checkpoint (the first from a fresh model), with the
 RNGs and training envs reseeded from the cell's seed and the chunk's index.  An uninterrupted cell therefore does
@@ -17,31 +18,84 @@ from runner.seeds import assert_disjoint, evaluation_env_seeds, training_env_see
 CURVE = "curve.json"
 
 
-def method_kwargs(method: str) -> Dict[str, Any]:
-    """SLIL kwargs of a method of the SLIL family (``sb3_slil.slil.ABLATIONS``; ``slil`` is SLIL as it is)."""
-    from sb3_slil.slil import ABLATIONS as ablations
+def learner_of(cell: Cell) -> Tuple[str, Dict[str, Any]]:
+    """(method of ``sb3_slil.baselines.METHODS``, its hyperparameters) that a cell trains: a method of the
+    interface with the cell's overrides, or a learner of the SLIL family (``sb3_slil.slil.ABLATIONS``: ``slil``,
+    ``bc_only``, ``density_only``, ``slil_raw``), which is ``make_learner("slil")`` with that learner's SLIL
+    kwargs under the cell's overrides.  So "slil" is one learner wherever it runs (ablation, comparison)."""
+    from sb3_slil.baselines import METHODS
+    from sb3_slil.slil import ABLATIONS
 
-    if method not in ablations:
-        raise ValueError(f"unknown SLIL-family method {method!r}; known: {', '.join(sorted(ablations))}")
-    return dict(ablations[method])
+    if cell.method in METHODS:
+        return cell.method, cell.kwargs
+    if cell.method in ABLATIONS:
+        return "slil", {**ABLATIONS[cell.method], **cell.kwargs}
+    raise ValueError(f"unknown method {cell.method!r}; known: {', '.join(sorted({*METHODS, *ABLATIONS}))}")
 
 
-def slil_setup(cell: Cell) -> Tuple[Dict[str, Any], int, Any]:
-    """(SLIL kwargs, n_envs, VecNormalize kwargs or None) of a cell: the task's ``slil.yml`` entry read as RL-Zoo
-    reads it, then the method's kwargs, then the cell's overrides (``n_envs`` and ``normalize`` among them)."""
-    from sb3_slil.common.zoo_config import slil_config, vecnormalize_kwargs
+def _steps_a_vecenv(method: str) -> bool:
+    """Whether ``method``'s learner is an SB3 algorithm, trained on a VecEnv the caller builds and seeds (the
+    others, GAIL and GPRIL, build their own env from the env id)."""
+    import importlib
 
-    config = slil_config(cell.task)
-    kwargs = {**config.algo_kwargs, **method_kwargs(cell.method), **cell.kwargs}
-    n_envs = int(kwargs.pop("n_envs", config.n_envs))
-    normalize = config.normalize_kwargs
-    if "normalize" in kwargs:
-        normalize = vecnormalize_kwargs(kwargs.pop("normalize"), f"cell {cell.id}")
-        if normalize is not None and "gamma" in kwargs:
-            normalize["gamma"] = kwargs["gamma"]
-    if cell.n_demonstrations is not None:
-        kwargs["n_demonstrations"] = cell.n_demonstrations
-    return kwargs, n_envs, normalize
+    from stable_baselines3.common.base_class import BaseAlgorithm
+
+    from sb3_slil.baselines import METHODS
+
+    module, _, class_name = METHODS[method]
+    return issubclass(getattr(importlib.import_module(module), class_name), BaseAlgorithm)
+
+
+def checkpoints(workdir: Path):
+    """The cell folder's checkpoint series (``sb3_slil.experts.training.ModeRun`` under ``run/``)."""
+    from sb3_slil.experts.training import ModeRun
+
+    return ModeRun(Path(workdir) / "run")
+
+
+def last_checkpoint(workdir: Path) -> Path:
+    """The last checkpoint folder of a cell that has one (the experiments read a finished cell's learner)."""
+    latest = checkpoints(workdir).latest
+    if latest is None:
+        raise FileNotFoundError(f"{workdir}: no checkpoint")
+    return latest
+
+
+def reopen_learner(cell: Cell, checkpoint: Path, seed: Optional[int] = None, tensorboard_log: Optional[str] = None,
+                   replay_buffer: bool = True):
+    """The learner a cell's checkpoint folder holds (``model.zip``, ``vecnormalize.npz``, the replay buffer),
+    through ``load_learner``, unpickling nothing: the one way the runner and the experiments reopen a
+    checkpoint.  An SB3-algorithm learner gets the VecEnv ``make_learner`` builds for the cell (same ``n_envs``
+    and VecNormalize settings), its envs seeded from ``seed`` and the checkpoint's VecNormalize statistics
+    restored; GAIL and GPRIL rebuild their env from the recorded env id, with ``seed`` (None: the seed they
+    saved).
+
+    :param replay_buffer: also restore the replay buffer (PWIL's SAC, GPRIL): what a chunk that trains on needs.
+    """
+    from sb3_slil.baselines import env_settings, load_learner
+    from sb3_slil.baselines.common import make_env
+    from sb3_slil.experts.storage import restore_vecnormalize
+    from sb3_slil.experts.training import restore_replay_buffer
+
+    method, kwargs = learner_of(cell)
+    checkpoint = Path(checkpoint)
+    options: Dict[str, Any] = {"device": "cpu"}
+    if tensorboard_log is not None:
+        options["tensorboard_log"] = tensorboard_log
+    if _steps_a_vecenv(method):
+        n_envs, normalize = env_settings(method, cell.task, **kwargs)
+        venv = make_env(cell.task, n_envs, normalize, seed)
+        if normalize is not None:
+            restore_vecnormalize(checkpoint / "vecnormalize.npz", venv)
+        learner = load_learner(method, checkpoint / "model.zip", env=venv, **options)
+    else:
+        learner = load_learner(method, checkpoint / "model.zip", **({} if seed is None else {"seed": seed}),
+                               **options)
+    if replay_buffer:
+        # every chunk reopens its learner: one with a replay buffer goes on with the transitions of the chunks
+        # before, as one unbroken run would
+        restore_replay_buffer(learner, checkpoint)
+    return learner
 
 
 def _read_curve(checkpoint) -> List[Dict[str, Any]]:
@@ -83,10 +137,8 @@ def _train_in_chunks(cell: Cell, workdir: Path, eval_every: int, n_eval: int, n_
     import functools
     import time
 
-    from sb3_slil.experts.training import ModeRun
-
     eval_seeds = evaluation_env_seeds(cell.seed, n_eval)
-    run = ModeRun(Path(workdir) / "run")
+    run = checkpoints(workdir)
     curve = _read_curve(run.latest)
     tensorboard = str(Path(workdir) / "tb")
     while not curve or curve[-1]["env_steps"] < cell.timesteps:
@@ -113,87 +165,45 @@ def _reseed(model, seed: int) -> None:
     model._last_obs = None
 
 
-def train_slil_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) -> List[Dict[str, Any]]:
-    """Train one SLIL-family cell to ``cell.timesteps`` env steps and return its learning curve (one row per
-    evaluation), resuming from the cell folder's last checkpoint.
+def train_learner_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) -> List[Dict[str, Any]]:
+    """Train one cell to ``cell.timesteps`` env steps and return its learning curve (one row per evaluation),
+    resuming from the cell folder's last checkpoint.  Every learner is built by ``make_learner`` and reopened by
+    :func:`reopen_learner` (``load_learner``): a method of ``sb3_slil.baselines.METHODS`` or a learner of the SLIL
+    family (:func:`learner_of`), ``cell.kwargs`` its hyperparameters over the task's settings.  SB3-algorithm
+    learners get the VecEnv ``make_learner`` would build, seeded per chunk; the others (GAIL, GPRIL) rebuild
+    theirs from the env id with the chunk's seed.
 
-    :param cell: the run (task, method, seed, budget, SLIL overrides).
-    :param workdir: the cell's folder: checkpoints (model, VecNormalize statistics and the curve so far, switched
-        together), TensorBoard logs under ``tb/``.
+    :param cell: the run (task, method, seed, budget, overrides).
+    :param workdir: the cell's folder: checkpoints (model, VecNormalize statistics, replay buffer and the curve so
+        far, switched together), TensorBoard logs under ``tb/``.
     :param eval_every: env steps between evaluations (and checkpoints).
     :param n_eval: evaluation episodes, on env seeds no training run uses (:mod:`runner.seeds`).
     """
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from sb3_slil import SLIL
-    from sb3_slil.experts.storage import restore_vecnormalize
-
-    kwargs, n_envs, normalize = slil_setup(cell)
-
-    def open_learner(seed: int, latest: Optional[Path], tensorboard: str):
-        venv = make_vec_env(cell.task, n_envs=n_envs, seed=seed)
-        if normalize is not None:
-            venv = VecNormalize(venv, **normalize)
-        if latest is None:
-            model = SLIL("MlpPolicy", venv, seed=seed, device="cpu", tensorboard_log=tensorboard, **kwargs)
-        else:
-            if normalize is not None:
-                restore_vecnormalize(latest / "vecnormalize.npz", venv)
-            model = SLIL.load(latest / "model.zip", env=venv, device="cpu", tensorboard_log=tensorboard)
-        _reseed(model, seed)
-        return model
-
-    def learn(model, steps: int):
-        return model.learn(steps, reset_num_timesteps=False, tb_log_name="SLIL")
-
-    return _train_in_chunks(cell, workdir, eval_every, n_eval, n_envs, open_learner, learn)
-
-
-def train_learner_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) -> List[Dict[str, Any]]:
-    """Train one cell of any baseline method (``sb3_slil.baselines.METHODS``; ``cell.kwargs`` are its
-    hyperparameters over the task's settings) through ``make_learner`` / ``load_learner``, resuming as
-    :func:`train_slil_cell` does.  SB3-algorithm learners get the VecEnv ``make_learner`` would build, seeded per
-    chunk; the others (GAIL, GPRIL) rebuild theirs from the env id with the chunk's seed."""
-    import importlib
-
-    from stable_baselines3.common.base_class import BaseAlgorithm
-
-    from sb3_slil.baselines import METHODS, env_settings, load_learner, make_learner
+    from sb3_slil.baselines import env_settings, make_learner
     from sb3_slil.baselines.common import make_env
-    from sb3_slil.experts.storage import restore_vecnormalize
-    from sb3_slil.experts.training import restore_replay_buffer, save_replay_buffer
+    from sb3_slil.experts.training import save_replay_buffer
 
-    n_envs, normalize = env_settings(cell.method, cell.task, **cell.kwargs)
-    module, _, class_name = METHODS[cell.method]
-    sb3_algorithm = issubclass(getattr(importlib.import_module(module), class_name), BaseAlgorithm)
+    method, kwargs = learner_of(cell)
+    n_envs, normalize = env_settings(method, cell.task, **kwargs)
+    sb3_algorithm = _steps_a_vecenv(method)
 
     def open_learner(seed: int, latest: Optional[Path], tensorboard: str):
-        common = {"device": "cpu", "tensorboard_log": tensorboard}
-        if not sb3_algorithm:
-            if latest is None:
-                return make_learner(cell.method, cell.task, n_demonstrations=cell.n_demonstrations, seed=seed,
-                                    **common, **cell.kwargs)
-            learner = load_learner(cell.method, latest / "model.zip", seed=seed, **common)
-            restore_replay_buffer(learner, latest)  # GPRIL's own buffer, as SAC's below
-            return learner
-        venv = make_env(cell.task, n_envs, normalize, seed)
-        if latest is None:
-            model = make_learner(cell.method, venv, n_demonstrations=cell.n_demonstrations, seed=seed, **common,
-                                 **cell.kwargs)
+        if latest is not None:
+            learner = reopen_learner(cell, latest, seed, tensorboard)
+        elif sb3_algorithm:
+            learner = make_learner(method, make_env(cell.task, n_envs, normalize, seed),
+                                   n_demonstrations=cell.n_demonstrations, seed=seed, device="cpu",
+                                   tensorboard_log=tensorboard, **kwargs)
         else:
-            if normalize is not None:
-                restore_vecnormalize(latest / "vecnormalize.npz", venv)
-            model = load_learner(cell.method, latest / "model.zip", env=venv, **common)
-            # every chunk reopens its learner: one with a replay buffer (PWIL's SAC, GPRIL) goes on with the
-            # transitions of the chunks before, as one unbroken run would
-            restore_replay_buffer(model, latest)
-        _reseed(model, seed)
-        return model
+            learner = make_learner(method, cell.task, n_demonstrations=cell.n_demonstrations, seed=seed,
+                                   device="cpu", tensorboard_log=tensorboard, **kwargs)
+        if sb3_algorithm:
+            _reseed(learner, seed)
+        return learner
 
     def learn(learner, steps: int):
         if sb3_algorithm:
-            return learner.learn(steps, reset_num_timesteps=False, tb_log_name=cell.method)
+            return learner.learn(steps, reset_num_timesteps=False, tb_log_name=method)
         return learner.learn(steps)
 
     def save(learner, path: Path) -> None:

@@ -29,11 +29,11 @@ def grid() -> List[Cell]:
 
 
 def run(cell: Cell, workdir: Path) -> List[Dict]:
-    from runner.train import train_bc_cell, train_slil_cell
+    from runner.train import train_bc_cell, train_learner_cell
 
     if cell.method == "bc":
         return [train_bc_cell(cell, N_EVAL, BC_EPOCHS)]
-    return train_slil_cell(cell, workdir, EVAL_EVERY, N_EVAL)
+    return train_learner_cell(cell, workdir, EVAL_EVERY, N_EVAL)
 
 
 ALGO_LABELS = {"slil": "SLIL", "bc_only": "SLIL's BC term only", "bc": "BC"}

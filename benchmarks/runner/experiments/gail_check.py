@@ -116,13 +116,11 @@ def policy_trajectories(learner, task: str, seeds: List[int]):
 
 def run(cell: Cell, workdir: Path) -> List[Dict]:
     from runner.seeds import evaluation_env_seeds
-    from runner.train import train_learner_cell
-    from sb3_slil.baselines import load_learner
+    from runner.train import last_checkpoint, reopen_learner, train_learner_cell
     from sb3_slil.experts import load_demonstrations
-    from sb3_slil.experts.training import ModeRun
 
     rows = train_learner_cell(cell, workdir, EVAL_EVERY, N_EVAL)
-    learner = load_learner("gail", ModeRun(Path(workdir) / "run").latest / "model.zip", device="cpu")
+    learner = reopen_learner(cell, last_checkpoint(workdir), replay_buffer=False)
     train = load_demonstrations(cell.task, n=cell.n_demonstrations)
     heldout = load_demonstrations(cell.task, split="test")
     mine = policy_trajectories(learner, cell.task, evaluation_env_seeds(cell.seed, N_POLICY_EPISODES))

@@ -82,14 +82,11 @@ def expert_fit(learner, trajectories) -> Dict[str, float]:
 
 
 def run(cell: Cell, workdir: Path) -> List[Dict]:
-    from runner.train import train_learner_cell
-    from sb3_slil.baselines import load_learner
+    from runner.train import last_checkpoint, reopen_learner, train_learner_cell
     from sb3_slil.experts import load_demonstrations
-    from sb3_slil.experts.training import ModeRun
 
     rows = train_learner_cell(cell, workdir, EVAL_EVERY, N_EVAL)
-    latest = ModeRun(Path(workdir) / "run").latest
-    learner = load_learner(cell.method, latest / "model.zip", device="cpu")
+    learner = reopen_learner(cell, last_checkpoint(workdir), replay_buffer=False)
     rows[-1].update(expert_fit(learner, load_demonstrations(cell.task, split="test")))
     return rows
 

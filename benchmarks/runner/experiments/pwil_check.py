@@ -65,25 +65,16 @@ def mean_step_reward(reward_wrapper, trajectories) -> float:
 def run(cell: Cell, workdir: Path) -> List[Dict]:
     from runner.experiments.gail_check import policy_trajectories
     from runner.seeds import evaluation_env_seeds
-    from runner.train import train_learner_cell
-    from sb3_slil.baselines import env_settings, load_learner
-    from sb3_slil.baselines.common import make_env
+    from runner.train import last_checkpoint, reopen_learner, train_learner_cell
     from sb3_slil.experts import load_demonstrations
-    from sb3_slil.experts.storage import restore_vecnormalize
-    from sb3_slil.experts.training import ModeRun
 
     rows = train_learner_cell(cell, workdir, EVAL_EVERY, N_EVAL)
-    latest = ModeRun(Path(workdir) / "run").latest
-    n_envs, normalize = env_settings(cell.method, cell.task, **cell.kwargs)
-    venv = make_env(cell.task, n_envs, normalize, cell.seed)
-    if normalize is not None:
-        restore_vecnormalize(latest / "vecnormalize.npz", venv)
-    learner = load_learner(cell.method, latest / "model.zip", env=venv, device="cpu")
+    learner = reopen_learner(cell, last_checkpoint(workdir), cell.seed, replay_buffer=False)
     train = load_demonstrations(cell.task, n=cell.n_demonstrations)
     heldout = load_demonstrations(cell.task, split="test")
     mine = policy_trajectories(learner, cell.task, evaluation_env_seeds(cell.seed, N_POLICY_EPISODES))
     rewards = [mean_step_reward(learner.reward_wrapper, t) for t in (train, heldout, mine)]
-    venv.close()
+    learner.get_env().close()
     rows[-1].update({name: round(r, 4) for name, r in zip(REWARD_COLUMNS, rewards, strict=True)})
     return rows
 

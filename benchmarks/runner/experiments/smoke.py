@@ -22,9 +22,9 @@ def grid() -> List[Cell]:
 
 
 def run(cell: Cell, workdir: Path) -> List[Dict]:
-    from runner.train import train_slil_cell
+    from runner.train import train_learner_cell
 
-    return train_slil_cell(cell, workdir, EVAL_EVERY, N_EVAL)
+    return train_learner_cell(cell, workdir, EVAL_EVERY, N_EVAL)
 
 
 def check_override(key, value) -> None:
