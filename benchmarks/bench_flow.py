@@ -16,8 +16,9 @@ import time
 
 import numpy as np
 import torch
-from common import RESULTS_DIR, append_row, command_line, write_section
 
+from runner.provenance import command_line
+from runner.reporting import RESULTS_DIR, append_row, write_section
 from sb3_slil.experts.demonstrations import load_demonstrations
 from sb3_slil.flows import SolverConfig, load_pretrained
 from sb3_slil.metrics import trajectory_states

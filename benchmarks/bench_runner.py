@@ -17,14 +17,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import RESULTS_DIR, append_row, code_version, machine, read_rows, write_section
+from runner.provenance import code_version, machine
+from runner.reporting import RESULTS_DIR, append_row, read_rows, write_section
 
 CSV = RESULTS_DIR / "bench_runner.csv"
 HERE = Path(__file__).resolve().parent
 
-#: the same cells, run by hand: one process, one thread, one after the other
+#: the same cells, run by hand: one process, one thread, one after the other (run in benchmarks/, where
+#: ``runner`` imports)
 PLAIN_LOOP = """
-import sys, time; sys.path.insert(0, {here!r})
 import torch; torch.set_num_threads(1)
 from pathlib import Path
 from runner import experiments
@@ -36,12 +37,11 @@ for cell in experiment.grid():
 
 def _timed(command, env) -> float:
     start = time.perf_counter()
-    subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(command, env=env, cwd=HERE, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return time.perf_counter() - start
 
 
 def measure(repeats: int) -> None:
-    sys.path.insert(0, str(HERE))
     from runner import experiments
 
     n_cells = len(experiments.get("smoke").grid())
@@ -52,7 +52,7 @@ def measure(repeats: int) -> None:
                 results = Path(tmp) / "results"
                 estimate = ""
                 if mode == "plain":
-                    command = [sys.executable, "-c", PLAIN_LOOP.format(here=str(HERE), work=str(Path(tmp) / "w"))]
+                    command = [sys.executable, "-c", PLAIN_LOOP.format(work=str(Path(tmp) / "w"))]
                 else:
                     command = [sys.executable, str(HERE / "sweep.py"), "smoke", "--backend", mode, "--workers",
                                "1", "--results-dir", str(results), "--no-progress"]

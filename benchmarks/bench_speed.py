@@ -31,13 +31,14 @@ import time
 
 import numpy as np
 import torch
-from common import RESULTS_DIR, append_row, command_line, write_section
 from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
 from threadpoolctl import threadpool_limits
 
+from runner.provenance import command_line
+from runner.reporting import RESULTS_DIR, append_row, write_section
 from sb3_slil import SLIL
 from sb3_slil.slil.slil import ABLATIONS
 

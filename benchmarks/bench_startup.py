@@ -21,7 +21,8 @@ import time
 import venv
 from pathlib import Path
 
-from common import RESULTS_DIR, append_row, command_line, write_section
+from runner.provenance import command_line
+from runner.reporting import RESULTS_DIR, append_row, write_section
 
 ROOT = Path(__file__).resolve().parent.parent
 CSV = RESULTS_DIR / "bench_startup.csv"

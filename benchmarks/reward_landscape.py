@@ -19,7 +19,9 @@ import argparse
 
 import numpy as np
 import torch
-from common import RESULTS_DIR, append_row, code_version, read_rows, write_section
+
+from runner.provenance import code_version
+from runner.reporting import RESULTS_DIR, append_row, read_rows, write_section
 
 CSV = RESULTS_DIR / "reward_landscape.csv"
 TASKS = ("Walker2d-v4", "Hopper-v4", "sb3_slil/Reacher4-v0")

@@ -24,8 +24,9 @@ import signal
 import sys
 from pathlib import Path
 
-from common import RESULTS_DIR, code_version
 from runner.execute import PACKAGE_ENV
+from runner.provenance import code_version
+from runner.reporting import RESULTS_DIR
 
 
 class _CliError(Exception):
@@ -140,8 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from runner import experiments
+    from runner.dispatch import Terminated, shard
     from runner.store import DamagedCSV, ResultStore
-    from runner.sweep import Terminated, shard
 
     args = build_parser().parse_args(argv)
     version = code_version()  # fixed now: the code this process imported
@@ -169,7 +170,7 @@ def main(argv=None) -> int:
 
 def _sweep(args, experiment, cells, store, version) -> int:
     """Run the pending cells (or list them, for ``--dry-run``), then redraw the report; the exit status."""
-    from runner.sweep import default_workroot, estimate_seconds, run_sweep, stamp
+    from runner.dispatch import default_workroot, estimate_seconds, run_sweep, stamp
 
     package = os.environ.get(PACKAGE_ENV) or version["package"]
     counts = {"failed": 0}

@@ -19,7 +19,9 @@ import io
 
 import numpy as np
 import torch
-from common import RESULTS_DIR, code_version, write_section
+
+from runner.provenance import code_version
+from runner.reporting import RESULTS_DIR, write_section
 
 CSV = RESULTS_DIR / "table1_pretrained.csv"
 ENVS = ("Hopper-v4", "Walker2d-v4")

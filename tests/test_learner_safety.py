@@ -193,10 +193,6 @@ def test_rl_zoo_s_schedules_are_described(tmp_path, no_unpickling):
 def test_a_resumed_runner_cell_unpickles_nothing(method, task, tmp_path, no_unpickling):
     """The runner reopens each chunk's learner from the cell folder's checkpoint (model, VecNormalize statistics,
     SAC's replay buffer): a folder a cluster shares, so nothing in it may be unpickled."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
     from runner.cells import Cell
     from runner.train import train_learner_cell
 

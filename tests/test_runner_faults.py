@@ -11,12 +11,11 @@ from pathlib import Path
 
 import pytest
 
-BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
-sys.path.insert(0, str(BENCHMARKS))  # benchmarks/ is scripts, not an installed package
+import sweep  # benchmarks/sweep.py: pytest's pythonpath (pyproject.toml) has benchmarks/
+from runner import experiments
+from runner.cells import Cell
 
-import sweep  # noqa: E402, I001
-from runner import experiments  # noqa: E402
-from runner.cells import Cell  # noqa: E402
+BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
 #: pinned, so that a commit made elsewhere during the tests does not start their cells afresh
 PACKAGE = {"SB3_SLIL_SWEEP_PACKAGE": "test-package"}
@@ -100,11 +99,12 @@ def _alive(pid):
 def test_workers_end_when_their_runner_is_killed(tmp_path, signum):
     pids = tmp_path / "pids"
     pids.mkdir()
-    driver = (f"import sys; sys.path[:0] = [{str(BENCHMARKS)!r}, {str(Path(__file__).parent)!r}]; "
-              "import test_runner_faults, sweep; sys.exit(sweep.main(sys.argv[1:]))")
+    # a runner in a process of its own (this module registers its experiments there too)
+    driver = "import sys, test_runner_faults, sweep; sys.exit(sweep.main(sys.argv[1:]))"
+    path = os.pathsep.join([str(BENCHMARKS), str(Path(__file__).parent)])
     proc = subprocess.Popen([sys.executable, "-c", driver, "faults_slow", "--workers", "1", "--results-dir",
-                             str(tmp_path / "results"), "--no-progress"], env={**os.environ, **PACKAGE,
-                                                                                "FAULTS_PIDS": str(pids)},
+                             str(tmp_path / "results"), "--no-progress"],
+                            env={**os.environ, **PACKAGE, "FAULTS_PIDS": str(pids), "PYTHONPATH": path},
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     workers = []
     try:

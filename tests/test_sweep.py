@@ -11,20 +11,19 @@ from pathlib import Path
 
 import pytest
 
-BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
-sys.path.insert(0, str(BENCHMARKS))  # benchmarks/ is scripts, not an installed package
-
-import sweep  # noqa: E402, I001
-from runner import experiments  # noqa: E402
-from runner.cells import Cell  # noqa: E402
-from runner.seeds import (  # noqa: E402
+import sweep  # benchmarks/sweep.py: pytest's pythonpath (pyproject.toml) has benchmarks/
+from runner import experiments
+from runner.cells import Cell
+from runner.dispatch import shard
+from runner.seeds import (
     EVAL_OFFSET,
     assert_disjoint,
     evaluation_env_seeds,
     training_env_seeds,
 )
-from runner.store import VOLATILE_COLUMNS  # noqa: E402
-from runner.sweep import shard  # noqa: E402
+from runner.store import VOLATILE_COLUMNS
+
+BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
 #: pinned, so that a commit made elsewhere during the tests does not start their cells afresh
 PACKAGE = {"SB3_SLIL_SWEEP_PACKAGE": "test-package"}
@@ -189,7 +188,6 @@ def test_slil_cells_read_slil_yml_as_rl_zoo_does_normalize_included():
     """Every SLIL-family cell is make_learner("slil") with its learner's kwargs: the ablation's "slil" is the
     comparison's, both built from slil.yml as RL-Zoo reads it."""
     from runner.train import learner_of
-
     from sb3_slil.baselines import env_settings
     from sb3_slil.baselines.common import ppo_settings
     from sb3_slil.common.zoo_config import slil_config, slil_hyperparams_file
@@ -238,7 +236,6 @@ def test_first_result_report_keeps_the_rows_from_before_the_runner(tmp_path):
 def test_every_ablation_name_is_a_runner_method():
     """The ablation experiment names its learners by sb3_slil.slil.ABLATIONS; the runner must resolve each."""
     from runner.train import learner_of
-
     from sb3_slil.slil import ABLATIONS
 
     for name, kwargs in ABLATIONS.items():
@@ -333,9 +330,8 @@ def test_pretrained_flows_report_keeps_the_rows_from_before_the_runner(tmp_path)
 
 
 def test_pretrained_flow_cell_installs_only_when_asked_and_never_over_another_silently(tmp_path, monkeypatch):
-    from runner.experiments import pretrained_flows
-
     import sb3_slil.flows.pretrained as pretrained
+    from runner.experiments import pretrained_flows
 
     bundled = tmp_path / "data" / "CartPole-v1-dcnf.zip"
     monkeypatch.setattr(pretrained, "pretrained_path", lambda env_id, n=None: bundled)
@@ -435,9 +431,8 @@ def test_expert_table_report_only_keeps_the_rows_from_before_the_runner(tmp_path
 
 
 def test_expert_table_reacher_cell_measures_final_distances_and_installs_only_when_asked(tmp_path, monkeypatch):
-    from runner.experiments import expert_table
-
     import sb3_slil.experts.evaluation as evaluation
+    from runner.experiments import expert_table
 
     saved = []
     bundled = evaluation.stats_path("sb3_slil/Reacher1-v0").read_bytes()
@@ -551,8 +546,8 @@ def test_zoo_defaults_cell_trains_through_rl_zoo_and_evaluates_what_it_saved(tmp
 
 def test_gail_check_discriminator_shares_follow_its_logits_and_the_report_names_variants(tmp_path):
     import torch
-    from runner.experiments import gail_check
 
+    from runner.experiments import gail_check
     from sb3_slil.baselines import make_learner
     from sb3_slil.experts import load_demonstrations
 
@@ -586,8 +581,8 @@ def test_gail_check_discriminator_shares_follow_its_logits_and_the_report_names_
 def test_pwil_check_scores_an_episode_as_the_reward_wrapper_paid_it_and_the_report_names_variants(tmp_path):
     import numpy as np
     from imitation.data.types import Trajectory
-    from runner.experiments import pwil_check
 
+    from runner.experiments import pwil_check
     from sb3_slil.baselines import make_learner
     from sb3_slil.experts import load_demonstrations
 
@@ -624,7 +619,7 @@ def test_pwil_check_scores_an_episode_as_the_reward_wrapper_paid_it_and_the_repo
 
 
 def test_tail_means_leave_out_a_near_duplicate_last_evaluation():
-    from runner.experiments.ablation import tail_means
+    from runner.reporting import tail_means
 
     steps = [400_000, 450_000, 499_712, 500_224]
     rows = [{"task": "T", "n_demonstrations": "4", "method": "gail", "package": "p", "seed": "0",
@@ -640,7 +635,7 @@ def test_comparison_draws_a_method_at_its_newest_package_and_marks_its_older_cel
     """Cells of a method's older code stay in the CSV; averaged or overwritten into one curve with its current
     cells (same seed, same env steps) they drew a mixture."""
     from runner.experiments import comparison
-    from runner.experiments.ablation import newest_packages, seed_curves
+    from runner.reporting import newest_packages, seed_curves
 
     def row(package, date, steps, value):
         return {"task": "Walker2d-v4", "n_demonstrations": "4", "method": "gpril", "package": package, "seed": "0",
@@ -659,7 +654,7 @@ def test_comparison_draws_a_method_at_its_newest_package_and_marks_its_older_cel
 
 def test_a_single_seed_cell_is_written_without_a_std():
     """One seed's '0.79 ± 0.00' read as a measured spread of zero; it is written bare, several seeds with ±."""
-    from common import mean_std
+    from runner.reporting import mean_std
 
     assert mean_std([0.785]) == "0.79"
     assert mean_std([0.75, 0.85]) == "0.80 ± 0.05"
@@ -670,8 +665,8 @@ def test_a_single_seed_cell_is_written_without_a_std():
 def test_gpril_check_measures_the_policy_on_expert_pairs_and_the_report_names_variants(tmp_path):
     import numpy as np
     import torch
-    from runner.experiments import gpril_check
 
+    from runner.experiments import gpril_check
     from sb3_slil.baselines import make_learner
     from sb3_slil.experts import load_demonstrations
 
@@ -714,8 +709,8 @@ def test_gpril_check_measures_the_policy_on_expert_pairs_and_the_report_names_va
 
 def test_a_flow_cell_killed_in_its_fit_resumes_the_fit(tmp_path, kill_at):
     import numpy as np
-    from runner.flow_cells import FIT_CHECKPOINT, fitted_flow
 
+    from runner.flow_cells import FIT_CHECKPOINT, fitted_flow
     from sb3_slil.flows import DCNF
 
     states = np.random.default_rng(0).normal(size=(200, 2)).astype(np.float32)

@@ -51,7 +51,7 @@ def execute_cell(experiment, cell, workdir: str, package: str) -> Dict[str, Any]
     :param package: the driver's package version; a worker whose checkout differs refuses the cell (on a cluster
         every node must run the same code, or rows would be filed under a version that did not make them).
     """
-    from common import code_version
+    from runner.provenance import code_version
 
     init_worker()
     workdir_path = Path(workdir)

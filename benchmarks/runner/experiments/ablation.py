@@ -18,7 +18,6 @@ cut short by a session's end has the rows that matter most; a rerun resumes wher
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Dict, List
 
@@ -66,169 +65,13 @@ def check_override(key, value) -> None:
     check_slil_override(key, value)
 
 
-def last_evaluations(curve: List[Dict[str, str]], tail: int, min_gap: int = 0) -> List[Dict[str, str]]:
-    """The last ``tail`` rows of one cell's curve by env steps, leaving out a row fewer than ``min_gap`` env
-    steps before the next (see :func:`tail_means`)."""
-    curve = sorted(curve, key=lambda r: int(r["env_steps"]))
-    return [r for r, after in zip(curve, curve[1:] + [None], strict=True)
-            if after is None or int(after["env_steps"]) - int(r["env_steps"]) >= min_gap][-tail:]
-
-
-def variant_groups(rows: List[Dict[str, str]], name_of, variants, tail: int, min_gap: int = 0):
-    """The rows of an experiment whose cells are named variants (gail_check, pwil_check), one entry per cell
-    and package, in the order of ``variants`` (unknown names last): (variant name, package, the cell's rows by
-    env steps, its last ``tail`` evaluations as :func:`last_evaluations` picks them).
-
-    :param name_of: ``name_of(row) -> str``, the variant a row's cell is.
-    """
-    cells: Dict[tuple, List[Dict[str, str]]] = {}
-    for row in rows:
-        cells.setdefault((row["cell_id"], row["package"]), []).append(row)
-    order = {name: i for i, name in enumerate(variants)}
-    named = sorted(((order.get(name_of(group[0]), len(order)), cell_id, name_of(group[0]), package, group)
-                    for (cell_id, package), group in cells.items()), key=lambda entry: entry[:2])
-    return [(name, package, sorted(group, key=lambda r: int(r["env_steps"])),
-             last_evaluations(group, tail, min_gap)) for _, _, name, package, group in named]
-
-
-def variant_table_rows(rows: List[Dict[str, str]], name_of, variants, tail: int, min_gap: int,
-                       extra_columns) -> List[str]:
-    """One Markdown table row per cell of a named-variant experiment (pwil_check, gpril_check): variant, package,
-    final env steps, mean scaled return of the last ``tail`` evaluations, each evaluation's, mean episode length
-    over the tail, then ``extra_columns`` of the cell's final row (2 decimals, "—" where absent)."""
-    import numpy as np
-
-    out = []
-    for name, package, curve, last in variant_groups(rows, name_of, variants, tail, min_gap):
-        final = last[-1]
-        extra = " | ".join(f"{float(final[c]):.2f}" if final.get(c) else "—" for c in extra_columns)
-        each = " ".join(f"{float(r['scaled_return']):.2f}" for r in curve)
-        out.append(f"| {name} | `{package}` | {int(final['env_steps']):,} | "
-                   f"{np.mean([float(r['scaled_return']) for r in last]):.2f} | {each} | "
-                   f"{np.mean([float(r['mean_length']) for r in last]):.0f} | {extra} |")
-    return out
-
-
-def tail_means(rows: List[Dict[str, str]], tail: int = TAIL, min_gap: int = 0):
-    """Per (task, demos, method, package): one entry per seed, each the mean over its last ``tail``
-    evaluations (a cell's curve is compared over its end, not its single last point).
-
-    :param min_gap: an evaluation fewer env steps than this before the next one is left out (the later one
-        stands for both): GAIL cells from before its learn reached the asked steps have a near-duplicate last
-        pair (499,712 and 500,224) that would otherwise count twice.
-    """
-    import numpy as np
-
-    curves: Dict[tuple, List[Dict[str, str]]] = {}
-    for row in rows:
-        key = (row["task"], row["n_demonstrations"], row["method"], row["package"], row["seed"])
-        curves.setdefault(key, []).append(row)
-    groups: Dict[tuple, List[Dict[str, float]]] = {}
-    for (task, n_demos, method, package, seed), curve in curves.items():
-        curve = last_evaluations(curve, tail, min_gap)
-        summary = {"seed": int(seed), "env_steps": int(curve[-1]["env_steps"])}
-        for column in ("scaled_return", "mean_length", "final_distance", "near_target"):
-            values = [float(r[column]) for r in curve if r.get(column) not in (None, "")]
-            if values:
-                summary[column] = float(np.mean(values))
-        if curve[-1].get("mode_frequencies"):
-            summary["mode_frequencies"] = json.loads(curve[-1]["mode_frequencies"])
-        groups.setdefault((task, n_demos, method, package), []).append(summary)
-    return groups
-
-
-def newest_packages(rows: List[Dict[str, str]]) -> Dict[tuple, str]:
-    """(task, n_demonstrations, method) -> the package version of its most recent row.  A method whose code
-    changed keeps its older cells in the CSV (and the tables, marked); a curve is drawn for its current code only,
-    since seeds of different code at the same env steps must not be averaged, or overwrite one another."""
-    newest: Dict[tuple, tuple] = {}
-    for row in rows:
-        key = (row["task"], row["n_demonstrations"], row["method"])
-        if key not in newest or row["date"] > newest[key][0]:
-            newest[key] = (row["date"], row["package"])
-    return {key: package for key, (_, package) in newest.items()}
-
-
-def seed_curves(rows: List[Dict[str, str]], task: str, n_demonstrations: str, method: str,
-                package: str) -> Dict[str, Dict]:
-    """seed -> {env steps: scaled return} of one method's cells of one package version."""
-    curves: Dict[str, Dict[int, float]] = {}
-    for r in rows:
-        if (r["task"], r["n_demonstrations"], r["method"], r["package"]) == (task, n_demonstrations, method,
-                                                                           package):
-            curves.setdefault(r["seed"], {})[int(r["env_steps"])] = float(r["scaled_return"])
-    return curves
-
-
-def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods) -> None:
-    """Learning curves (scaled return, mean over seeds with their min-max band), one panel per task and number
-    of demonstrations, each method at its newest package version; a method evaluated once (BC: no env steps) is
-    a dashed level; expert 1, random 0."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    tasks = [t for t in tasks if any(r["task"] == t for r in rows)]
-    demos = sorted({r["n_demonstrations"] for r in rows}, key=int)
-    newest = newest_packages(rows)
-    if not tasks:
-        return
-    # each panel's legend sits to its right, where it cannot hide a curve (inside, it covered the low ones)
-    fig, axes = plt.subplots(len(demos), len(tasks), figsize=(6.2 * len(tasks), 3.4 * len(demos)), squeeze=False)
-    for i, n_demos in enumerate(demos):
-        for j, task in enumerate(tasks):
-            ax = axes[i][j]
-            drawn = 0
-            for color, method in enumerate(methods):
-                curves = seed_curves(rows, task, n_demos, method, newest.get((task, n_demos, method)))
-                if not curves:
-                    continue
-                steps = sorted(set.intersection(*(set(c) for c in curves.values())))
-                if not steps:
-                    continue
-                values = np.array([[c[s] for s in steps] for c in curves.values()])
-                label = f"{method} ({len(curves)} seed{'s' if len(curves) > 1 else ''})"
-                if steps == [0]:
-                    ax.axhline(values.mean(), color=f"C{color}", ls="--", label=label)
-                    ax.axhspan(values.min(), values.max(), color=f"C{color}", alpha=0.1)
-                else:
-                    ax.plot(steps, values.mean(0), color=f"C{color}", label=label)
-                    ax.fill_between(steps, values.min(0), values.max(0), color=f"C{color}", alpha=0.15)
-                drawn += 1
-            ax.axhline(1.0, color="gray", lw=0.8, ls="--")
-            ax.axhline(0.0, color="gray", lw=0.8, ls=":")
-            ax.set_title(f"{task}, {n_demos} demonstrations", fontsize=9)
-            ax.set_xlabel("env steps")
-            ax.set_ylabel("scaled return (expert 1, random 0)")
-            if drawn:
-                ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
-            else:
-                ax.text(0.5, 0.5, "no finished cells yet", ha="center", va="center", transform=ax.transAxes)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-def demonstration_modes(task: str, n_demonstrations: int):
-    """Mode frequencies of the first N bundled demonstrations (the env's ``info["mode"]`` at their last step, as
-    a learner's episodes are counted): what a learner that clones N of them can at best reproduce."""
-    from sb3_slil.experts import load_demonstrations
-    from sb3_slil.metrics import mode_frequencies
-    from sb3_slil.tasks import get_task
-
-    trajectories = load_demonstrations(task)[:n_demonstrations]
-    return mode_frequencies([int(t.infos[-1]["mode"]) for t in trajectories], len(get_task(task).modes))
-
-
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
-    from common import mean_std, write_section
 
+    from runner.reporting import demonstration_modes, mean_std, plot_curves, tail_means, write_section
     from sb3_slil.experts import expert_stats
 
-    groups = tail_means(rows)
+    groups = tail_means(rows, TAIL)
     lines = ["![ablation learning curves](ablation.png)", "",
              f"Scaled return (expert 1, uniform random 0): per seed the mean of its last {TAIL} evaluations "
              f"({N_EVAL} episodes each, env seeds no training used, true reward, deterministic policy); "

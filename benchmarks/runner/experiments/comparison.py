@@ -71,9 +71,8 @@ def check_override(key, value) -> None:
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
-    from common import mean_std, write_section
 
-    from runner.experiments.ablation import newest_packages, plot_curves, tail_means
+    from runner.reporting import mean_std, newest_packages, plot_curves, tail_means, write_section
 
     groups = tail_means(rows, TAIL, min_gap=EVAL_EVERY // 2)
     newest = newest_packages(rows)

@@ -131,7 +131,7 @@ def _stats(rows, env_id, variant, key):
 
 def _table(rows, envs, key: str, digits: int, paper=None) -> List[str]:
     """A markdown table of mean ± std over seeds of ``key``, one row per (task, variant), optionally '/ paper'."""
-    from common import mean_std
+    from runner.reporting import mean_std
 
     lines = ["| task | variant | " + " | ".join(f"{n} traj." for n in TRAJECTORIES) + " |",
              "|---|---|" + "---:|" * len(TRAJECTORIES)]
@@ -172,8 +172,8 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from common import write_section
 
+    from runner.reporting import write_section
     from sb3_slil.flows.presets import PRESETS
     from sb3_slil.metrics import gaussian_emd_floor, marginal_w1_sum_floor
 

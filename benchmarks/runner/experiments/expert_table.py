@@ -157,8 +157,7 @@ def _mode_distances(r: Dict[str, str]) -> str:
 
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
-    from common import write_section
-
+    from runner.reporting import write_section
     from sb3_slil.tasks import TASK_IDS
 
     latest = {(r.get("env_id") or r["task"]): r for r in rows}  # the last row of a task wins

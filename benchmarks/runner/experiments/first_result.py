@@ -56,8 +56,9 @@ def report(rows: List[Dict[str, str]], results_dir: Path, tail_evals: int = 5) -
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from common import code_version, mean_std, write_section
 
+    from runner.provenance import code_version
+    from runner.reporting import mean_std, write_section
     from sb3_slil.experts import expert_stats
 
     rows = _normalized(rows)

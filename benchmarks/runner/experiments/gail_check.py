@@ -133,9 +133,8 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import json
 
     import numpy as np
-    from common import write_section
 
-    from runner.experiments.ablation import variant_groups
+    from runner.reporting import variant_groups, write_section
 
     lines = [f"{TASK}, seed {SEED}, GAIL as in the comparison unless the variant says. "
              f"Scaled return: mean of the last {TAIL} evaluations ({N_EVAL} unseen-seed episodes each). "

@@ -94,9 +94,7 @@ def run(cell: Cell, workdir: Path) -> List[Dict]:
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import json
 
-    from common import write_section
-
-    from runner.experiments.ablation import variant_table_rows
+    from runner.reporting import variant_table_rows, write_section
 
     lines = [f"{TASK}, {N_DEMONSTRATIONS} demonstrations, {TIMESTEPS:,} env steps. Scaled return: "
              f"mean of the last {TAIL} evaluations ({N_EVAL} unseen-seed episodes each), and each evaluation's, "
@@ -118,9 +116,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
 def _contenders_by_seed(rows: List[Dict[str, str]], name_of) -> List[str]:
     """β_d = 0.1 against 0 seed by seed (last-3 means; the newest cell where a seed ran twice), and the mean ± std
     over seeds of their difference."""
-    from common import mean_std
-
-    from runner.experiments.ablation import variant_groups
+    from runner.reporting import mean_std, variant_groups
 
     newest: Dict[tuple, tuple] = {}  # (variant, seed) -> (date of its newest cell, that cell's last-3 mean)
     for name, _, curve, last in variant_groups(rows, name_of, [], TAIL, EVAL_EVERY // 2):

@@ -121,8 +121,7 @@ def _chosen_rows(rows: List[Dict[str, str]], tasks) -> Dict[str, tuple]:
 
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
-    from common import write_section
-
+    from runner.reporting import write_section
     from sb3_slil.metrics import gaussian_emd_floor, marginal_w1_sum_floor
     from sb3_slil.tasks import TASK_IDS
 

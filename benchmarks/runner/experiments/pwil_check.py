@@ -82,9 +82,7 @@ def run(cell: Cell, workdir: Path) -> List[Dict]:
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import json
 
-    from common import write_section
-
-    from runner.experiments.ablation import variant_table_rows
+    from runner.reporting import variant_table_rows, write_section
 
     lines = [f"{TASK}, seed {SEED}, {N_DEMONSTRATIONS} demonstrations. Scaled return: mean of the last {TAIL} "
              f"evaluations (fewer where the run has fewer; {N_EVAL} unseen-seed episodes each), and each "

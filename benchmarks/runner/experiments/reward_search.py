@@ -114,7 +114,8 @@ def _plot(rows: List[Dict[str, str]], path: Path) -> None:
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
-    from common import mean_std, write_section
+
+    from runner.reporting import mean_std, write_section
 
     rows = _normalized(rows)
     last: Dict[tuple, Dict[str, str]] = {}

@@ -34,7 +34,7 @@ def check_override(key, value) -> None:
 
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
-    from common import write_section
+    from runner.reporting import write_section
 
     lines = ["| cell | package | env steps | scaled return | mean episode length |", "|---|---|---:|---:|---:|"]
     for r in rows:

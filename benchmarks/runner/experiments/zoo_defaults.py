@@ -78,9 +78,8 @@ def run(cell: Cell, workdir: Path) -> List[Dict]:
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
-    from common import write_section
 
-    from runner.experiments.ablation import demonstration_modes
+    from runner.reporting import demonstration_modes, write_section
     from sb3_slil.experts import expert_stats
 
     lines = [f"`python -m rl_zoo3.train --algo slil --env TASK --seed S` with `hyperparams/slil.yml`'s "

@@ -31,7 +31,7 @@ def shard(cells: Sequence[Cell], index: int, count: int) -> List[Cell]:
 
 def stamp(package: str, commit: str) -> Dict[str, str]:
     """Columns every row carries: code, command, machine (date is added when the cell is filed)."""
-    from common import command_line, machine
+    from runner.provenance import command_line, machine
 
     return {"package": package, "code": commit, "command": command_line(), "machine": machine()}
 
