@@ -353,19 +353,6 @@ def test_pretrained_flow_cell_installs_only_when_asked_and_never_over_another_si
     assert bundled.read_bytes() == (tmp_path / "b" / "flow.zip").read_bytes()
 
 
-def test_old_density_and_pretrained_commands_forward_to_the_sweep():
-    import density_experiments
-    import train_pretrained_flows
-
-    assert density_experiments.sweep_args(["--env", "Hopper-v4", "--seeds", "0", "1", "--iterations", "500",
-                                           "--threads", "2", "--report-only"]) == [
-        "density", "--only", "task=Hopper-v4", "--only", "seed=0,1", "--set", "iterations=500", "--report-only"]
-    assert train_pretrained_flows.sweep_args(["--env", "Hopper-v4", "--force"]) == [
-        "pretrained_flows", "--only", "task=Hopper-v4", "--set", "install=overwrite"]
-    # every task has its bundled flow here: nothing to train, the table is redrawn
-    assert train_pretrained_flows.sweep_args(["--env", "Hopper-v4"]) == ["pretrained_flows", "--report-only"]
-
-
 def test_reward_search_names_old_and_new_rows_by_what_they_ran():
     """The old script's rows (no cell id) are named by what their package ran; runner rows by their cell."""
     from runner.experiments import reward_search
@@ -458,15 +445,7 @@ def test_expert_table_reacher_cell_measures_final_distances_and_installs_only_wh
     assert evaluation.stats_path("sb3_slil/Reacher1-v0").read_bytes() == bundled
 
 
-def test_old_expert_table_command_forwards_to_the_sweep(capsys):
-    import expert_table
-
-    assert expert_table.sweep_args(["--env", "CartPole-v1", "--env", "Hopper-v4", "--episodes", "5", "--seed",
-                                    "7", "--report-only"]) == [
-        "expert_table", "--only", "task=CartPole-v1,Hopper-v4", "--set", "episodes=5", "--set", "seed=7",
-        "--report-only"]
-    with pytest.raises(expert_table.ForceGone, match="--force is gone"):
-        expert_table.sweep_args(["--force"])
+def test_expert_table_refuses_an_install_value_that_is_not_true_or_false(capsys):
     assert sweep.main(["expert_table", "--set", "install=yes"]) == 2
     assert "install must be true or false" in capsys.readouterr().err
 
