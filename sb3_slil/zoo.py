@@ -1,37 +1,35 @@
-"""SLIL and the PPO-based baselines in RL-Zoo: the algorithms, their hyperparameter samplers and default configs.
+"""SLIL and the baselines that are SB3 algorithms in RL-Zoo: the algorithms, their samplers and default configs.
 
-Called by the import hook in ``sb3_slil_zoo_hook`` right after each RL-Zoo module below has executed:
+Which methods RL-Zoo trains, with which file and sampler, is the registry's
+(:data:`sb3_slil.baselines.registry.METHODS`: those with a ``zoo_config``).  Called by the import hook in
+``sb3_slil_zoo_hook`` right after each RL-Zoo module below has executed:
 
 - ``rl_zoo3.utils`` — ``ALGOS["slil"] = SLIL``, ``ALGOS["dril"] = DRIL``, ``ALGOS["kde"] = KDESLIL``,
-  ``ALGOS["pwil_ppo"] = PWILPPO`` (:data:`ALGORITHMS`; ``--algo`` choices, ``enjoy``'s loader);
+  ``ALGOS["pwil_ppo"] = PWILPPO``, ``ALGOS["pwil"] = PWILSAC`` (:data:`ALGORITHMS`; ``--algo`` choices,
+  ``enjoy``'s loader);
 - ``rl_zoo3.hyperparams_opt`` — their ``HYPERPARAMS_SAMPLER`` entries for ``-optimize``;
-- ``rl_zoo3.exp_manager`` — ``--algo slil|dril|kde|pwil_ppo`` without ``--conf-file`` reads this package's config
-  (:data:`CONFIGS`) rather than a file inside RL-Zoo's own folder, and an env without its own entry in that file
-  (any env but the paper's tasks) takes the file's ``default`` entry, saying so in one line, where RL-Zoo would
-  refuse it (``python -m rl_zoo3.train --algo slil --env Pendulum-v1 -params demonstrations:"'demos.npz'"``).
+- ``rl_zoo3.exp_manager`` — ``--algo slil|dril|kde|pwil_ppo|pwil`` without ``--conf-file`` reads this package's
+  config (:data:`CONFIGS`) rather than a file inside RL-Zoo's own folder, and an env without its own entry in that
+  file (any env but the paper's tasks) takes the file's ``default`` entry, saying so in one line, where RL-Zoo
+  would refuse it (``python -m rl_zoo3.train --algo slil --env Pendulum-v1 -params demonstrations:"'demos.npz'"``).
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 from types import ModuleType
 from typing import Any, Dict
 
+from sb3_slil.baselines.registry import HYPERPARAMS_DIR, METHODS
+
 #: the RL-Zoo config shipped with the package (the repository's hyperparams/slil.yml links here)
-HYPERPARAMS = Path(__file__).resolve().parent / "data" / "hyperparams" / "slil.yml"
+HYPERPARAMS = HYPERPARAMS_DIR / "slil.yml"
 
-#: RL-Zoo algo name -> (module, class) registered in ``rl_zoo3.utils.ALGOS``
-ALGORITHMS = {
-    "slil": ("sb3_slil.slil", "SLIL"),
-    "dril": ("sb3_slil.baselines.dril", "DRIL"),
-    "kde": ("sb3_slil.baselines.kde", "KDESLIL"),
-    "pwil_ppo": ("sb3_slil.baselines.pwil", "PWILPPO"),
-}
+#: RL-Zoo algo name -> (module, class) registered in ``rl_zoo3.utils.ALGOS``: the methods of the registry that
+#: RL-Zoo can train (those with a hyperparameters file)
+ALGORITHMS = {m.name: (m.module, m.learner) for m in METHODS.values() if m.zoo_config is not None}
 
-#: RL-Zoo algo name -> its default config.  The KDE-density SLIL reads slil.yml itself: it takes every SLIL
-#: argument, and one file keeps the ablation on SLIL's exact settings.
-CONFIGS = {"slil": HYPERPARAMS, "dril": HYPERPARAMS.with_name("dril.yml"), "kde": HYPERPARAMS,
-           "pwil_ppo": HYPERPARAMS.with_name("pwil_ppo.yml")}
+#: RL-Zoo algo name -> its default config
+CONFIGS = {m.name: m.zoo_config_path() for m in METHODS.values() if m.zoo_config is not None}
 
 
 def sample_slil_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
@@ -71,8 +69,17 @@ def sample_pwil_params(trial, n_actions: int, n_envs: int, additional_args: dict
     return params
 
 
-SAMPLERS = {"slil": sample_slil_params, "dril": sample_dril_params, "kde": sample_kde_params,
-            "pwil_ppo": sample_pwil_params}
+def sample_pwil_sac_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
+    """SAC's sampler plus PWIL's β."""
+    from rl_zoo3.hyperparams_opt import sample_sac_params
+
+    params = sample_sac_params(trial, n_actions, n_envs, additional_args)
+    params["beta"] = trial.suggest_categorical("beta", [1.0, 2.5, 5.0, 10.0])
+    return params
+
+
+#: RL-Zoo algo name -> its ``-optimize`` sampler (the registry names each method's)
+SAMPLERS = {m.name: globals()[m.zoo_sampler] for m in METHODS.values() if m.zoo_sampler is not None}
 
 
 def _patch_experiment_manager(module: ModuleType) -> None:

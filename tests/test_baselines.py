@@ -498,3 +498,39 @@ def test_policy_kwargs_may_be_written_as_rl_zoo_writes_them(tmp_path):
     with pytest.raises(SLILInputError, match="unsupported expression"):
         make_learner("gail", "CartPole-v1", n_demonstrations=2, device="cpu",
                      **dict(TINY["gail"], policy_kwargs="dict(x=__import__('os').system('true'))"))
+
+
+def test_every_consumer_reads_the_one_registry():
+    """make_learner's methods, RL-Zoo's algorithms, configs and samplers, and the comparison's methods and costs
+    all come from sb3_slil.baselines.registry; each zoo config names only that method's or its learner's keys."""
+    from runner.experiments import comparison
+
+    from sb3_slil.baselines import registry
+    from sb3_slil.zoo import ALGORITHMS, CONFIGS, SAMPLERS
+
+    assert list(METHODS) == list(registry.METHODS) == list(comparison.METHODS)
+    assert comparison.COST == {name: m.cost for name, m in registry.METHODS.items()}
+    trained_by_zoo = {name for name, m in registry.METHODS.items() if m.zoo_config is not None}
+    assert set(ALGORITHMS) == set(CONFIGS) == set(SAMPLERS) == trained_by_zoo
+    assert {"slil", "dril", "kde", "pwil_ppo", "pwil"} == trained_by_zoo  # the SB3 algorithms
+    for name in trained_by_zoo:
+        assert CONFIGS[name].is_file() and registry.METHODS[name].learner_class().__name__ == ALGORITHMS[name][1]
+
+
+def test_rl_zoo_trains_pwil_with_sac(tmp_path):
+    import subprocess
+    import sys
+
+    from sb3_slil.baselines.pwil import PWILSAC
+    from sb3_slil.zoo import CONFIGS
+
+    logs = tmp_path / "logs"
+    train = subprocess.run(
+        [sys.executable, "-m", "rl_zoo3.train", "--algo", "pwil", "--env", "sb3_slil/Reacher1-v0", "-n", "200",
+         "-f", str(logs), "--eval-freq", "-1", "-params", "n_demonstrations:2", "expert_transitions:100",
+         "learning_starts:50", "buffer_size:1000", "batch_size:32", "policy_kwargs:dict(net_arch=[16])"],
+        capture_output=True, text=True, timeout=300)
+    assert train.returncode == 0, train.stdout[-2000:] + train.stderr[-2000:]
+    assert f"Loading hyperparameters from: {CONFIGS['pwil']}" in train.stdout
+    model = PWILSAC.load(next(logs.glob("pwil/*/*.zip")), device="cpu")  # the safe load of a zoo-trained model
+    assert model.num_timesteps == 200 and model.expert_transitions == 100

@@ -36,14 +36,12 @@ def learner_of(cell: Cell) -> Tuple[str, Dict[str, Any]]:
 def _steps_a_vecenv(method: str) -> bool:
     """Whether ``method``'s learner is an SB3 algorithm, trained on a VecEnv the caller builds and seeds (the
     others, GAIL and GPRIL, build their own env from the env id)."""
-    import importlib
 
     from stable_baselines3.common.base_class import BaseAlgorithm
 
-    from sb3_slil.baselines import METHODS
+    from sb3_slil.baselines import get_method
 
-    module, _, class_name = METHODS[method]
-    return issubclass(getattr(importlib.import_module(module), class_name), BaseAlgorithm)
+    return issubclass(get_method(method).learner_class(), BaseAlgorithm)
 
 
 def checkpoints(workdir: Path):

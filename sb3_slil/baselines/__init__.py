@@ -16,36 +16,17 @@ algorithm classes; BC and GAIL are ``imitation``'s, wrapped.  One module a metho
 - ``gpril`` — :mod:`sb3_slil.baselines.gpril` (Schroecker et al. 2019): zuko MAF predecessor models of the
   learner's replayed trajectories, the policy trained on the expert pairs and on its predecessors' actions.
 
-An unknown method name is refused with the list of the known ones.
+Which methods exist, and how each is built, loaded, trained through RL-Zoo and costed, is one table:
+:data:`sb3_slil.baselines.registry.METHODS`.  An unknown method name is refused with the list of the known ones.
 """
 
 from __future__ import annotations
 
-from importlib import import_module
 from pathlib import Path
 from typing import Any, Dict, Optional, Tuple, Union
 
+from sb3_slil.baselines.registry import METHODS, get_method, method_of_learner
 from sb3_slil.common.errors import SLILInputError
-
-#: method name -> (module, its function ``f(env, demonstrations, n_demonstrations, seed, device,
-#: **hyperparams)`` that makes the learner, the learner's class whose ``load`` reads it again)
-METHODS = {
-    "slil": ("sb3_slil.baselines.slil", "build", "SLIL"),
-    "bc": ("sb3_slil.baselines.bc", "build", "BCLearner"),
-    "gail": ("sb3_slil.baselines.gail", "build", "GAILLearner"),
-    "kde": ("sb3_slil.baselines.kde", "build", "KDESLIL"),
-    "dril": ("sb3_slil.baselines.dril", "build", "DRIL"),
-    "pwil": ("sb3_slil.baselines.pwil", "build", "PWILSAC"),
-    "pwil_ppo": ("sb3_slil.baselines.pwil", "build_ppo", "PWILPPO"),
-    "gpril": ("sb3_slil.baselines.gpril", "build", "GPRIL"),
-}
-
-
-def _entry(method: Any, which: int):
-    if not isinstance(method, str) or method not in METHODS:
-        raise SLILInputError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
-    module, builder, learner = METHODS[method]
-    return getattr(import_module(module), (builder, learner)[which])
 
 
 def make_learner(method: str, env, demonstrations=None, n_demonstrations: Optional[int] = None, seed: int = 0,
@@ -68,7 +49,7 @@ def make_learner(method: str, env, demonstrations=None, n_demonstrations: Option
     """
     from sb3_slil.baselines.common import check_seed
 
-    build = _entry(method, 0)
+    build = get_method(method).build_function()
     seed = check_seed(seed, "seed")
     return build(env, demonstrations=demonstrations, n_demonstrations=n_demonstrations, seed=seed, device=device,
                  **hyperparams)
@@ -92,8 +73,7 @@ def saved_method(path: Union[str, Path]) -> Optional[str]:
         return read_header(path)["method"]
     if SAFE_MEMBER in names:
         algorithm = read_description(path).get("algorithm")
-        by_class = {learner: name for name, (_, _, learner) in METHODS.items()}
-        return by_class.get(algorithm, f"not a learner of sb3_slil's methods (a {algorithm} model)")
+        return method_of_learner(str(algorithm)) or f"not a learner of sb3_slil's methods (a {algorithm} model)"
     return None
 
 
@@ -108,7 +88,7 @@ def load_learner(method: str, path: Union[str, Path], env=None, device: Union[st
     :raises SLILInputError: another method's zip (naming both), a damaged file, a zip that cannot be loaded
         safely.
     """
-    learner_class = _entry(method, 1)
+    learner_class = get_method(method).learner_class()
     saved = saved_method(path)
     if saved is not None and saved != method:
         raise SLILInputError(f"{path}: holds a {saved!r} learner, not {method!r}" if saved in METHODS else
@@ -116,29 +96,15 @@ def load_learner(method: str, path: Union[str, Path], env=None, device: Union[st
     return learner_class.load(path, env=env, device=device, safe=safe, **kwargs)
 
 
-#: method -> (module, its function ``f(env_id, hyperparams) -> (kwargs, n_envs, VecNormalize kwargs or None)``)
-#: giving the settings of the VecEnv that ``make_learner(method, env_id)`` builds; BC steps no env
-_ENV_SETTINGS = {
-    "slil": ("sb3_slil.baselines.common", "ppo_settings"),
-    "kde": ("sb3_slil.baselines.common", "ppo_settings"),
-    "dril": ("sb3_slil.baselines.common", "ppo_settings"),
-    "pwil_ppo": ("sb3_slil.baselines.common", "ppo_settings"),
-    "gail": ("sb3_slil.baselines.common", "ppo_settings"),
-    "pwil": ("sb3_slil.baselines.pwil", "sac_settings"),
-    "gpril": ("sb3_slil.baselines.gpril", "env_settings"),
-}
-
-
 def env_settings(method: str, env_id: str, **hyperparams) -> Tuple[int, Optional[Dict[str, Any]]]:
     """(n_envs, VecNormalize kwargs or None) of the VecEnv that ``make_learner(method, env_id, **hyperparams)``
     builds, so that a caller can build the same one itself: to seed it, or to hand it to ``load_learner`` and
     continue training (SB3's zips do not record their env).  A method that steps no env (BC) gets (1, None)."""
-    _entry(method, 0)  # an unknown method names the known ones
-    if method not in _ENV_SETTINGS:
+    settings = get_method(method).env_settings_function()  # an unknown method names the known ones
+    if settings is None:
         return 1, None
-    module, function = _ENV_SETTINGS[method]
-    _, n_envs, normalize = getattr(import_module(module), function)(env_id, dict(hyperparams))
+    _, n_envs, normalize = settings(env_id, dict(hyperparams))
     return n_envs, normalize
 
 
-__all__ = ["METHODS", "env_settings", "load_learner", "make_learner", "saved_method"]
+__all__ = ["METHODS", "env_settings", "get_method", "load_learner", "make_learner", "saved_method"]

@@ -20,10 +20,11 @@ from typing import Dict, List
 
 from runner.cells import Cell
 from runner.experiments import Experiment
+from sb3_slil.baselines.registry import METHODS as REGISTRY
 
 TASKS = ("Walker2d-v4", "Hopper-v4")
-#: in the order the grid runs them: SLIL and the cheap or strong baselines first, SAC's PWIL last
-METHODS = ("slil", "bc", "gail", "dril", "pwil_ppo", "kde", "gpril", "pwil")
+#: in the order the grid runs them, the registry's: SLIL and the cheap or strong baselines first, SAC's PWIL last
+METHODS = tuple(REGISTRY)
 N_DEMONSTRATIONS, SEEDS, TIMESTEPS = 4, (0, 1, 2), 500_000
 EVAL_EVERY, N_EVAL, TAIL, BC_EPOCHS = 50_000, 20, 3, 50
 
@@ -43,10 +44,8 @@ def grid() -> List[Cell]:
     return cells([m for m in METHODS if m not in SLOW]) + cells(SLOW)
 
 
-#: CPU time of an env step relative to PPO's in a cell (2 ms, evaluations included), for --dry-run: 1 / the rates
-#: of bench_speed.py (Walker2d-v4), but SAC's PWIL's from its pwil_check cells (a cell's evaluation and
-#: checkpoint overheads, large beside PPO's fast steps, are small beside SAC's)
-COST = {"slil": 1.1, "bc": 0.0, "gail": 1.7, "dril": 2.0, "kde": 2.1, "pwil_ppo": 2.0, "gpril": 3.0, "pwil": 8.0}
+#: CPU time of an env step relative to PPO's in a cell (the registry's ``cost``), for --dry-run
+COST = {name: method.cost for name, method in REGISTRY.items()}
 
 
 def budget(cell: Cell) -> float:
