@@ -122,6 +122,8 @@ def test_a_vecenv_without_an_id_and_a_fitted_flow_zip(trajectories, tmp_path):
     flow = fit_for_demonstrations(trajectories, ENV, TINY_FLOW, device="cpu", log=None)
     flow.save(tmp_path / "flow.zip")
     SLIL("MlpPolicy", ENV, demonstrations=trajectories, flow=str(tmp_path / "flow.zip"), **PPO_TINY).learn(64)
+    with pytest.warns(UserWarning, match="flow= is given, so flow_kwargs .* is not used"):
+        SLIL("MlpPolicy", ENV, demonstrations=trajectories, flow=flow, flow_kwargs=TINY_FLOW, **PPO_TINY)
 
 
 # ------------------------------------------------------------------------------------------------ refusals

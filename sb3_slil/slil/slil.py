@@ -169,6 +169,9 @@ class SLIL(SafeSaveLoad, ImitationPPO):
         """Load and check the demonstrations and the flow, and install the reward wrapper on ``env``."""
         env_id = env_id_of(env)
         flow = self.flow
+        if flow is not None and self.flow_kwargs is not None and self.use_density_reward:
+            warnings.warn("SLIL: flow= is given, so flow_kwargs (how SLIL fits a flow without one) is not used",
+                          stacklevel=2)
         self._expert_obs, self._expert_acts = self._load_demonstrations(self.demonstrations, env_id)
         self.reward_wrapper = None
         if self.use_density_reward:
