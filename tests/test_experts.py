@@ -121,13 +121,18 @@ def test_retraining_some_modes_keeps_what_the_manifest_says_of_the_others(tmp_pa
 
 def test_reacher1_and_2_take_reacher4s_target_0_expert(tmp_path):
     """Target 0 is at the same place in every Reacher task and the other targets are collision-free and
-    unobserved, so Reacher1/2's target-0 expert is a copy of Reacher4's (trained once)."""
+    unobserved, so Reacher1/2's target-0 expert is Reacher4's (trained once, shipped once: the manifest points at
+    it)."""
+    from sb3_slil.experts import load_expert
+
     source = train_expert("sb3_slil/Reacher4-v0", tmp_path / "sb3_slil-Reacher4-v0", tmp_path / "runs4",
                           n_timesteps=256, seed=3, progress_bar=False)
     out = train_expert("sb3_slil/Reacher1-v0", tmp_path / "sb3_slil-Reacher1-v0", tmp_path / "runs1",
                        n_timesteps=512, seed=7, progress_bar=False)
-    assert (out / "mode0.zip").read_bytes() == (source / "mode0.zip").read_bytes()
-    assert (out / "mode0_normalization.npz").read_bytes() == (source / "mode0_normalization.npz").read_bytes()
+    assert not list(out.glob("*.zip")) and not list(out.glob("*.npz"))  # no copy
+    obs = np.random.default_rng(0).normal(size=(16, 8)).astype(np.float32)
+    ours, theirs = load_expert(out).components[0], load_expert(source).components[0]
+    np.testing.assert_array_equal(ours.predict(obs, deterministic=True), theirs.predict(obs, deterministic=True))
     entry = json.loads((out / "expert.json").read_text())["modes"][0]
     assert (entry["same_expert_as"], entry["same_expert_mode"]) == ("sb3_slil/Reacher4-v0", 0)
     assert (entry["n_timesteps"], entry["seed"]) == (256, 3)  # how the copied expert was trained, not this call
