@@ -42,8 +42,8 @@ by ``DCNF.calibrate``): a typical expert state has u ≈ 1, the expert's rarest 
   step, the expert's typical state (u = 1) 1.33; with f = −10, 0.94 against 1.10.
 
 What was tried and measured, and why ``"soft"`` won, is in ``benchmarks/results/RESULTS.md`` (density-reward
-section; ``benchmarks/reward_search.py``).  With the BC term off on Walker2d-v4 (seed 0): the hard floor
-(``"calibrated"``, and the same with ``reward_min=0``) gave policies that fall within 6-31 steps; the soft
+section; ``python benchmarks/sweep.py reward_search``).  With the BC term off on Walker2d-v4 (seed 0): the hard
+floor (``"calibrated"``, and the same with ``reward_min=0``) gave policies that fall within 6-31 steps; the soft
 floor at f = −10 without the 1/|f| scale kept episodes short (105 steps at 50k env steps, 432 at 150k); scaled,
 it stood still for full 1000-step episodes from 50k steps on but walked little (scaled return 0.22 → 0.26 at
 450k); f = −3 walks (0.32 at 100k, 0.37 at 150k).

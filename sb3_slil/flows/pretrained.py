@@ -15,7 +15,7 @@ from typing import Optional
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.common.paths import DATA_DIR, cache_dir, slug
 
-#: how the bundled flows were trained (``benchmarks/train_pretrained_flows.py``): DCNF defaults otherwise
+#: how the bundled flows were trained (``python benchmarks/sweep.py pretrained_flows``): DCNF defaults otherwise
 PRETRAINED_ITERATIONS = 2000
 PRETRAINED_SEED = 0
 
