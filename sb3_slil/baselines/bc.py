@@ -32,6 +32,20 @@ from sb3_slil.baselines.common import (
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.common.learner_zip import save_learner
+from sb3_slil.slil.policies import MixtureMlpPolicy
+
+#: the policies BC trains, by the name its zip records (SLIL's names for them)
+POLICIES = {"MlpPolicy": ActorCriticPolicy, "MixtureMlpPolicy": MixtureMlpPolicy}
+
+
+def _policy_name(policy) -> str:
+    """The :data:`POLICIES` name of ``policy`` (a name or one of the classes)."""
+    if isinstance(policy, str) and policy in POLICIES:
+        return policy
+    for name, cls in POLICIES.items():
+        if policy is cls:
+            return name
+    raise SLILInputError(f"BC's policy must be one of {', '.join(POLICIES)} (or its class), got {policy!r:.80}")
 
 
 def _env_spaces(env):
@@ -67,6 +81,9 @@ class BCLearner:
     :param train_fraction: share of the pairs trained on; the rest validate (the paper's 0.7).
     :param policy_kwargs: the policy network's arguments; default SLIL's default network (SB3's
         ``ActorCriticPolicy`` defaults, which ``slil.yml`` leaves unchanged).
+    :param policy: the policy class or its name: ``"MlpPolicy"`` (SB3's ``ActorCriticPolicy``, one Gaussian) or
+        ``"MixtureMlpPolicy"`` (:class:`~sb3_slil.slil.mixture.MixtureMlpPolicy`, a mixture of Gaussians, e.g.
+        with ``policy_kwargs=dict(n_components=4)``); its zip records the name.
     :param tensorboard_log: a folder for TensorBoard logs (``bc/`` beneath it), or None.
     :param verbose: 1 logs to stdout too.
     :param allow_other_env: accept demonstrations recorded on another env id.
@@ -78,7 +95,7 @@ class BCLearner:
                  seed: int = 0, device="auto", n_epochs: int = 50, batch_size: int = 64,
                  learning_rate: float = 1e-3, train_fraction: float = 0.7,
                  policy_kwargs: Optional[Dict[str, Any]] = None, tensorboard_log: Optional[str] = None,
-                 verbose: int = 0, allow_other_env: bool = False):
+                 verbose: int = 0, allow_other_env: bool = False, policy: Any = "MlpPolicy"):
         from imitation.algorithms import bc
         from imitation.data import rollout
 
@@ -93,6 +110,7 @@ class BCLearner:
                                  f"{train_fraction!r}")
         self.train_fraction = float(train_fraction)
         self.policy_kwargs = dict(policy_kwargs or {})
+        self.policy_name = _policy_name(policy)
         self.n_demonstrations, self.allow_other_env = n_demonstrations, bool(allow_other_env)
         self.tensorboard_log, self.verbose = tensorboard_log, int(verbose)
         trajectories = load_demonstrations(demonstrations, self.env_id, self.observation_space, self.action_space,
@@ -110,8 +128,9 @@ class BCLearner:
         # torch's global generator, not a forked one: imitation's data loader shuffles the batches with it
         th.manual_seed(self.seed)
         # the policy's learning-rate schedule is unused: imitation's BC builds its own Adam optimizer
-        self.policy = ActorCriticPolicy(self.observation_space, self.action_space, lambda _: self.learning_rate,
-                                        **self.policy_kwargs).to(self.device)
+        policy_class = POLICIES[self.policy_name]
+        self.policy = policy_class(self.observation_space, self.action_space, lambda _: self.learning_rate,
+                                   **self.policy_kwargs).to(self.device)
         self.logger = imitation_logger(tensorboard_log, verbose, "bc")
         self.trainer = bc.BC(observation_space=self.observation_space, action_space=self.action_space, rng=rng,
                              policy=self.policy, demonstrations=train, batch_size=self.batch_size,
@@ -170,6 +189,7 @@ class BCLearner:
         return {"method": self.method, "env_id": self.env_id, "seed": self.seed, "n_epochs": self.n_epochs,
                 "batch_size": self.batch_size, "learning_rate": self.learning_rate,
                 "train_fraction": self.train_fraction, "policy_kwargs": self.policy_kwargs,
+                "policy": self.policy_name,
                 "n_demonstrations": self.n_demonstrations, "best_val_loss": self.best_val_loss,
                 "best_epoch": self.best_epoch, "epochs_trained": self.epochs_trained,
                 "observation_space": self.observation_space, "action_space": self.action_space}
@@ -191,6 +211,7 @@ class BCLearner:
         data, params, env = read_learner_of(cls.method, path, device, env, safe)
         settings = {k: data[k] for k in ("seed", "n_epochs", "batch_size", "learning_rate", "train_fraction",
                                           "policy_kwargs", "n_demonstrations")}
+        settings["policy"] = data.get("policy", "MlpPolicy")  # absent from zips saved before it
         learner = cls(env, demonstrations=demonstrations, device=device, **{**settings, **kwargs})
         learner.policy.load_state_dict(params["policy"])
         learner.trainer.optimizer.load_state_dict(params["optimizer"])

@@ -60,7 +60,7 @@ from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.common.imitation_ppo import ImitationPPO
 from sb3_slil.common.safe_zip import SafeSaveLoad
-from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_slil.slil.policies import CnnPolicy, MixtureMlpPolicy, MlpPolicy, MultiInputPolicy
 
 SelfDRIL = TypeVar("SelfDRIL", bound="DRIL")
 CONTINUOUS_COSTS = ("projected", "trace")
@@ -220,6 +220,7 @@ class DRIL(SafeSaveLoad, ImitationPPO):
 
     policy_aliases: ClassVar[Dict[str, Type[BasePolicy]]] = {
         "MlpPolicy": MlpPolicy, "CnnPolicy": CnnPolicy, "MultiInputPolicy": MultiInputPolicy,
+        "MixtureMlpPolicy": MixtureMlpPolicy,
     }
 
     def __init__(self, policy, env, demonstrations: Union[None, str, Path, Sequence] = None,

@@ -62,7 +62,8 @@ class GAILLearner:
     :param tensorboard_log: a folder for TensorBoard logs (``gail/`` beneath it), or None.
     :param verbose: 1 logs to stdout too.
     :param allow_other_env: accept demonstrations recorded on another env id.
-    :param ppo_kwargs: the generator's PPO arguments (over ``slil.yml``'s), ``n_envs`` and ``normalize`` too.
+    :param ppo_kwargs: the generator's PPO arguments (over ``slil.yml``'s), ``n_envs`` and ``normalize`` too;
+        ``policy`` is one of PPO's names or ``"MixtureMlpPolicy"``.
     """
 
     method = "gail"
@@ -98,6 +99,10 @@ class GAILLearner:
         if self.demo_batch_size > n_pairs:
             raise SLILInputError(f"demo_batch_size={self.demo_batch_size}, but the demonstrations hold only "
                                  f"{n_pairs} expert transitions")
+        if policy == "MixtureMlpPolicy":  # ours, not one of SB3 PPO's policy names
+            from sb3_slil.slil.policies import MixtureMlpPolicy
+
+            policy = MixtureMlpPolicy
         self.gen_algo = PPO(policy, venv, seed=self.seed, device=device, verbose=0, **kwargs)
         self.normalizer, raw = find_normalize(venv)
         # seeded by PPO's set_random_seed just above, like the generator's weights

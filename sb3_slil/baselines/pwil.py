@@ -49,6 +49,7 @@ from sb3_slil.baselines.common import (
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.common.safe_zip import SafeSaveLoad
+from sb3_slil.slil.policies import MixtureMlpPolicy
 
 
 def _features(obs: np.ndarray, acts: Optional[np.ndarray], action_space) -> np.ndarray:
@@ -254,7 +255,9 @@ class _PWILSetup:
 
 class PWILPPO(SafeSaveLoad, _PWILSetup, PPO):
     """PPO on PWIL's reward (``pwil_ppo``: our comparison setting, SLIL's PPO settings; not the paper's learner).
-    Arguments: those of :class:`_PWILSetup`, then PPO's."""
+    Arguments: those of :class:`_PWILSetup`, then PPO's (``policy``: PPO's names and ``"MixtureMlpPolicy"``)."""
+
+    policy_aliases: ClassVar[Dict[str, type]] = {**PPO.policy_aliases, "MixtureMlpPolicy": MixtureMlpPolicy}
 
 
 class PWILSAC(SafeSaveLoad, _PWILSetup, SAC):

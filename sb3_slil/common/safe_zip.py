@@ -88,15 +88,15 @@ def _qualname(cls: type) -> str:
 
 
 def policy_classes() -> Dict[str, type]:
-    """The policies a safe load may build: SLIL's, PPO's, TRPO's and SAC's ``MlpPolicy`` (by qualified class
-    name; SAC's for the Humanoid expert, which SAC trains)."""
+    """The policies a safe load may build: SLIL's, PPO's, TRPO's and SAC's ``MlpPolicy``, and SLIL's
+    ``MixtureMlpPolicy`` (by qualified class name; SAC's for the Humanoid expert, which SAC trains)."""
     from sb3_contrib import TRPO
     from stable_baselines3 import PPO, SAC
 
-    from sb3_slil.slil.policies import MlpPolicy
+    from sb3_slil.slil.policies import MixtureMlpPolicy, MlpPolicy
 
     aliases = (MlpPolicy, PPO.policy_aliases["MlpPolicy"], TRPO.policy_aliases["MlpPolicy"],
-               SAC.policy_aliases["MlpPolicy"])
+               SAC.policy_aliases["MlpPolicy"], MixtureMlpPolicy)
     return {_qualname(c): c for c in aliases}
 
 

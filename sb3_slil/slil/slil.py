@@ -39,7 +39,7 @@ from sb3_slil.common.spaces import check_state_space
 from sb3_slil.flows.fitted import check_flow_kwargs
 from sb3_slil.rewards import DEFAULT_REWARD, check_reward_mode
 from sb3_slil.slil.buffers import DeferredRewardRolloutBuffer
-from sb3_slil.slil.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_slil.slil.policies import CnnPolicy, MixtureMlpPolicy, MlpPolicy, MultiInputPolicy
 from sb3_slil.wrappers import VecDCNFRewardWrapper
 
 SelfSLIL = TypeVar("SelfSLIL", bound="SLIL")
@@ -109,6 +109,7 @@ class SLIL(SafeSaveLoad, ImitationPPO):
 
     policy_aliases: ClassVar[Dict[str, Type[BasePolicy]]] = {
         "MlpPolicy": MlpPolicy, "CnnPolicy": CnnPolicy, "MultiInputPolicy": MultiInputPolicy,
+        "MixtureMlpPolicy": MixtureMlpPolicy,
     }
 
     def __init__(self, policy, env, demonstrations: Union[None, str, Path, Sequence] = None,
