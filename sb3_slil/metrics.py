@@ -220,3 +220,136 @@ def mode_frequencies(modes: Sequence[int], n_modes: int) -> np.ndarray:
         raise SLILInputError(f"mode {int(modes.max())} is out of range for a task with {n_modes} modes")
     counts = np.bincount(modes, minlength=n_modes)
     return counts / max(counts.sum(), 1)
+
+
+# --- mode coverage (paper Fig. 1, 7, 8) ----------------------------------------------------------------------
+#
+# What tells a multi-modal task's modes apart, read from its observation (so learners, experts and recorded
+# demonstrations are measured alike): Reacher's fingertip (x, y), the last two of its 8 entries
+# (``MultiTargetReacherEnv._get_obs``); HalfCheetah's x-velocity, entry 8 of its 17 (``qvel[0]``, since
+# HalfCheetah-v4 leaves the x position out).  The env's own ``info["mode"]`` (nearest target at the end; sign of
+# the episode's mean ``info["x_velocity"]``, i.e. of its net displacement) stays what decides an episode's mode.
+
+#: env id (or prefix, ending in "/Reacher") -> (observation size, columns, names) of the mode coordinates
+_MODE_COORDINATES = {
+    "sb3_slil/Reacher": (8, slice(6, 8), ("fingertip x (m)", "fingertip y (m)")),
+    "sb3_slil/HalfCheetah2-v0": (17, slice(8, 9), ("x-velocity (m/s)",)),
+    "HalfCheetah-v4": (17, slice(8, 9), ("x-velocity (m/s)",)),
+}
+
+
+def _coordinate_spec(env_id: str):
+    from sb3_slil.common.errors import SLILInputError
+
+    for key, spec in _MODE_COORDINATES.items():
+        if env_id == key or (key.endswith("/Reacher") and env_id.startswith(key)):
+            return spec
+    raise SLILInputError(f"no mode coordinates are known for {env_id!r}; known: Reacher1/2/4, HalfCheetah2, "
+                         "HalfCheetah-v4")
+
+
+def mode_coordinate_names(env_id: str) -> tuple:
+    """Axis names of :func:`mode_coordinates` of ``env_id`` (for plots)."""
+    return _coordinate_spec(env_id)[2]
+
+
+def mode_coordinates(env_id: str, observations) -> np.ndarray:
+    """The part of raw observations (rows, or one observation) that tells ``env_id``'s modes apart, as a float
+    array of shape (n, k): Reacher's fingertip (x, y), HalfCheetah's x-velocity (k = 1).  The one place that
+    knows where they sit in the observation.
+
+    :raises SLILInputError: an env without mode coordinates, or observations of the wrong size.
+    """
+    from sb3_slil.common.errors import SLILInputError
+
+    size, columns, _ = _coordinate_spec(env_id)
+    observations = np.asarray(observations, dtype=np.float64)
+    observations = observations.reshape(1, -1) if observations.ndim == 1 else observations
+    if observations.ndim != 2 or observations.shape[1] != size:
+        raise SLILInputError(f"{env_id} observations have {size} entries, got shape {observations.shape}")
+    return observations[:, columns].copy()
+
+
+def reacher_targets(env_id: str) -> np.ndarray:
+    """The fixed (x, y) of a Reacher task's targets, in mode order."""
+    from sb3_slil.tasks import get_task
+    from sb3_slil.tasks.reacher import target_positions
+
+    return target_positions(len(get_task(env_id).modes))
+
+
+def nearest_target(env_id: str, fingertips) -> tuple:
+    """(index, distance in m) of the target nearest each fingertip position ((n, 2) or (2,))."""
+    fingertips = np.asarray(fingertips, dtype=np.float64).reshape(-1, 2)
+    distances = np.linalg.norm(fingertips[:, None, :] - reacher_targets(env_id)[None], axis=2)
+    return distances.argmin(axis=1), distances.min(axis=1)
+
+
+def episode_mode_summary(env_id: str, final_modes: Sequence[int], final_observations=None,
+                         near: Optional[float] = None) -> Dict[str, object]:
+    """Mode coverage of a set of episodes: ``mode_frequencies`` (:func:`mode_frequencies` of each episode's
+    ``info["mode"]`` at its last step: Reacher the target the fingertip ends nearest, HalfCheetah2 the sign of
+    the episode's mean x-velocity) and, for Reacher (``final_observations`` given: each episode's last
+    observation), ``near_mode_frequencies`` (share of *all* episodes that end within ``near`` of target k; they
+    sum to ``near_target``, the share ending within ``near`` of any target), ``near_target`` and
+    ``final_distance`` (mean distance to the nearest target at the end, m).
+
+    :param near: distance (m) that counts as at a target; default ``sb3_slil.experts.evaluation.NEAR_TARGET``
+        (5 cm, the evaluations' threshold).
+    """
+    from sb3_slil.tasks import get_task
+
+    n_modes = len(get_task(env_id).modes)
+    summary: Dict[str, object] = {"mode_frequencies": mode_frequencies(np.asarray(final_modes, dtype=np.int64),
+                                                                       n_modes)}
+    if final_observations is not None and env_id.startswith("sb3_slil/Reacher"):
+        if near is None:
+            from sb3_slil.experts.evaluation import NEAR_TARGET as near
+        index, distance = nearest_target(env_id, mode_coordinates(env_id, final_observations))
+        reached = distance < near
+        summary["near_mode_frequencies"] = np.bincount(index[reached], minlength=n_modes) / max(len(index), 1)
+        summary["near_target"] = float(reached.mean()) if len(index) else 0.0
+        summary["final_distance"] = float(distance.mean()) if len(index) else float("nan")
+    return summary
+
+
+def total_variation(p, q) -> float:
+    """Total variation distance ½ Σ|p_k − q_k| between two mode-frequency vectors.  A vector summing to less than
+    one (episodes that reached no mode, or no target within 5 cm) has its remainder counted as one more outcome,
+    "no mode", so the distance stays one between distributions: [0.5, 0] and [0, 0.5] are 0.5 apart, [1, 0] and
+    [0, 0] are 1 apart.
+
+    :raises ValueError: vectors of different lengths, negative entries or a sum above one.
+    """
+    p, q = np.asarray(p, dtype=np.float64).reshape(-1), np.asarray(q, dtype=np.float64).reshape(-1)
+    if p.shape != q.shape:
+        raise ValueError(f"frequency vectors have {p.size} and {q.size} entries")
+    for v in (p, q):
+        if np.any(v < 0) or v.sum() > 1 + 1e-6:
+            raise ValueError(f"frequencies must be >= 0 and sum to at most 1, got {v.tolist()}")
+    rest = abs((1 - min(p.sum(), 1.0)) - (1 - min(q.sum(), 1.0)))
+    return float(0.5 * (np.abs(p - q).sum() + rest))
+
+
+def mode_emd(a, b, n_points: int = EMD_POINTS, seed: int = 0) -> float:
+    """Exact EMD (POT's ``ot.emd2``, Euclidean ground cost, uniform weights) between two point sets of mode
+    coordinates (:func:`mode_coordinates`), both subsampled (seeded) to the same size, ``min(len(a), len(b),
+    n_points)``, so that two samples of one distribution are compared like with like and the value is a
+    distance in the coordinates' own units (m, m/s).  Read it beside :func:`emd_references`.
+    """
+    rng = np.random.default_rng(seed)
+    a = np.asarray(a, dtype=np.float64).reshape(len(a), -1)
+    b = np.asarray(b, dtype=np.float64).reshape(len(b), -1)
+    if not len(a) or not len(b):
+        raise ValueError("an EMD needs points on both sides")
+    n = min(len(a), len(b), int(n_points))
+    return emd(_subsample(a, n, rng), _subsample(b, n, rng), n, seed)
+
+
+def emd_references(expert, expert_again, random, n_points: int = EMD_POINTS, seed: int = 0) -> Dict[str, float]:
+    """What a :func:`mode_emd` to the expert means: ``emd_floor``, between two independent expert samples
+    (``expert_again`` against the reference ``expert``: what a learner indistinguishable from the expert scores
+    with samples this size), and ``emd_ceiling``, a uniform random policy's sample ``random`` against the same
+    reference."""
+    return {"emd_floor": mode_emd(expert_again, expert, n_points, seed),
+            "emd_ceiling": mode_emd(random, expert, n_points, seed)}
