@@ -63,11 +63,11 @@ VISITED_SAMPLE = 500
 RUNNER_KEYS = ("eval_episodes",)
 
 #: Mixture-policy variants (issue 29, "a policy that can keep the modes"): name -> (method, overrides).  They
-#: are left out of the grid (``MIXTURE_IN_GRID``) until ``MixtureMlpPolicy`` is committed in
-#: ``sb3_slil.slil.policies`` and BC takes ``policy=`` (both under way when this experiment was written); then
-#: set it to add their 24 cells.  A variant is its base method's cell with these overrides (SLIL's builder pops
-#: ``policy``; BC's cell passes its overrides to ``make_learner("bc")``), so it trains and reopens through the
-#: same code; the report names it by :func:`variant_of`.
+#: are left out of the grid (``MIXTURE_IN_GRID``) so that the baselines' grid stands alone; set it to add their
+#: 24 cells (``sb3_slil.slil.policies.MixtureMlpPolicy`` and BC's ``policy=`` landed in 2787024, and a tiny cell
+#: of each variant ran through :func:`run` then).  A variant is its base method's cell with these overrides
+#: (SLIL's builder pops ``policy``; BC's cell passes its overrides to ``make_learner("bc")``), so it trains and
+#: reopens through the same code; the report names it by :func:`variant_of`.
 MIXTURE_VARIANTS = {
     "slil_mixture": ("slil", {"policy": "MixtureMlpPolicy", "policy_kwargs": {"n_components": 4}}),
     "bc_mixture": ("bc", {"policy": "MixtureMlpPolicy", "policy_kwargs": {"n_components": 4}}),
