@@ -319,9 +319,15 @@ def test_pwil_with_sac_refuses_discrete_actions():
 def test_pwil_with_sac_starts_from_a_replay_buffer_of_expert_transitions_at_the_top_reward():
     """The paper's reference code prefills D4PG's replay with expert transitions at reward α: the critic must see
     where PWIL's reward is before the agent finds it."""
-    trajectories = load_demonstrations("Walker2d-v4", n=2)
+    from imitation.data.types import TrajectoryWithRew
+
+    full, other = load_demonstrations("Walker2d-v4", n=2)
+    # one of each kind: a full-length demonstration and one that ended by termination (cut here at step 661)
+    fallen = TrajectoryWithRew(obs=other.obs[:662], acts=other.acts[:661], infos=None, terminal=True,
+                               rews=other.rews[:661])
+    trajectories = [full, fallen]
     n = sum(len(t.acts) for t in trajectories) + 10  # one full pass, then the first 10 again
-    learner = make_learner("pwil", "Walker2d-v4", n_demonstrations=2, device="cpu",
+    learner = make_learner("pwil", "Walker2d-v4", demonstrations=trajectories, device="cpu",
                            **dict(TINY["pwil"], buffer_size=n + 100, expert_transitions=n))
     buffer = learner.replay_buffer
     assert buffer.size() == n
@@ -333,7 +339,6 @@ def test_pwil_with_sac_starts_from_a_replay_buffer_of_expert_transitions_at_the_
     acts = np.concatenate([t.acts for t in trajectories])[order]
     np.testing.assert_allclose(buffer.actions[:n, 0], learner.policy.scale_action(acts), rtol=1e-6)
     assert np.all(buffer.rewards[:n] == 5.0)
-    assert sorted(len(t.acts) for t in trajectories) == [661, 1000]  # one of each kind
     # only a demonstration shorter than the time limit ended by termination; a full one bootstraps
     ends = np.cumsum([len(t.acts) for t in trajectories]) - 1
     expected = np.zeros(n, dtype=bool)
@@ -504,7 +509,6 @@ def test_every_consumer_reads_the_one_registry():
     """make_learner's methods, RL-Zoo's algorithms, configs and samplers, and the comparison's methods and costs
     all come from sb3_slil.baselines.registry; each zoo config names only that method's or its learner's keys."""
     from runner.experiments import comparison
-
     from sb3_slil.baselines import registry
     from sb3_slil.zoo import ALGORITHMS, CONFIGS, SAMPLERS
 

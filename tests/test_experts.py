@@ -286,3 +286,12 @@ def test_stats_measures_a_training_run_from_its_latest_checkpoint(tmp_path, caps
     assert "nowhere: neither a checkpoint (model.zip) nor a run folder" in capsys.readouterr().err
     assert main(["stats", "--env", "CartPole-v1", "--save", "--checkpoint", str(run.directory)]) == 2
     assert "--save writes the bundled expert's measurement" in capsys.readouterr().err
+
+
+def test_play_reports_the_share_of_episodes_that_run_to_the_time_limit():
+    """The experts issue's bar is stated in full-length episodes: falls must show, not hide in a mean length."""
+    from sb3_slil.experts.evaluation import RandomPolicy, play
+
+    env = gym.make("CartPole-v1")
+    assert play(RandomPolicy(env.action_space, 0), "CartPole-v1", 3, seed=0)["full_length"] == 0.0
+    assert play(load_expert("CartPole-v1"), "CartPole-v1", 3, seed=0)["full_length"] == 1.0

@@ -177,3 +177,13 @@ def test_bc_with_the_mixture_puts_start_state_mass_on_several_directions(tmp_pat
     assert isinstance(loaded.policy, MixtureMlpPolicy) and loaded.policy_name == "MixtureMlpPolicy"
     np.testing.assert_array_equal(loaded.predict(starts, deterministic=True)[0],
                                   learner.predict(starts, deterministic=True)[0])
+
+
+def test_dril_takes_the_mixture_policy_with_its_components():
+    """DRIL's policy is the mixture; its BC ensemble members stay Gaussian and ignore the mixture's arguments."""
+    from sb3_slil.baselines import make_learner
+
+    learner = make_learner("dril", "sb3_slil/Reacher4-v0", n_demonstrations=2, device="cpu", n_envs=1, n_steps=64,
+                           batch_size=64, n_epochs=1, ensemble_epochs=1, policy="MixtureMlpPolicy",
+                           policy_kwargs={"net_arch": [8], "n_components": 2}).learn(64)
+    assert learner.policy.action_dist.n_components == 2

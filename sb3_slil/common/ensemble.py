@@ -28,7 +28,9 @@ from sb3_slil.common.errors import SLILInputError
 #: a behaviour-cloned member computes (its optimizer is never used, gSDE is PPO's ``use_sde``, not a member's)
 MEMBER_POLICY_KWARGS = ("net_arch", "activation_fn", "ortho_init", "log_std_init")
 IGNORED_POLICY_KWARGS = ("optimizer_class", "optimizer_kwargs", "share_features_extractor", "squash_output",
-                         "full_std", "use_expln", "normalize_images")
+                         "full_std", "use_expln", "normalize_images",
+                         # the mixture policy's head (MixtureMlpPolicy): the members stay Gaussian
+                         "n_components", "mean_init_spread")
 #: ``ActorCriticPolicy``'s default ``pi`` layers for an MLP
 DEFAULT_PI_LAYERS = (64, 64)
 #: :meth:`StackedPolicies.fit_bootstrap` gathers at most about this many elements of expert pairs at once

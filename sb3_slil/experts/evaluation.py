@@ -50,6 +50,9 @@ def play(policy, env_id: str, n_episodes: int, seed: int, deterministic: bool = 
     result: Dict[str, Any] = {
         "mean": float(np.mean(returns)), "std": float(np.std(returns)), "episodes": len(returns),
         "mean_length": float(np.mean(lengths)), "seed": seed,
+        # the share of episodes that ran to the time limit (none fell or otherwise ended early); None without one
+        "full_length": None if not gym.spec(env_id).max_episode_steps else
+        float(np.mean(np.asarray(lengths) >= gym.spec(env_id).max_episode_steps)),
     }
     if task is not None and task.multimodal:
         from sb3_slil.metrics import mode_frequencies

@@ -123,7 +123,8 @@ def run(cell: Cell, workdir: Path) -> List[Dict]:
         "env_id": cell.task, "algo": manifest["algo"], "train_steps_per_mode": _steps_per_mode(manifest),
         "n_modes": len(manifest["modes"]), "episodes": expert["episodes"], "seed": seed,
         "expert_mean": round(expert["mean"], 2), "expert_std": round(expert["std"], 2),
-        "expert_length": expert["mean_length"], "random_mean": round(random["mean"], 2),
+        "expert_length": expert["mean_length"], "expert_full_length": expert.get("full_length"),
+        "random_mean": round(random["mean"], 2),
         "random_std": round(random["std"], 2), "random_length": random["mean_length"],
         "mode_frequencies": " ".join(f"{p:.2f}" for p in expert.get("mode_frequencies", [])),
         "zoo_trpo": ZOO_TRPO.get(cell.task, ""), **{key: "" for key in DISTANCE_COLUMNS},
@@ -156,27 +157,32 @@ def _mode_distances(r: Dict[str, str]) -> str:
     return " / ".join(f"{100 * float(d):.1f}" for d in r["mode_final_distance_median"].split())
 
 
+def _share(value) -> str:
+    """A share as a percentage; — for rows from before the column (or a task without a time limit)."""
+    return "—" if value in (None, "", "None") else f"{100 * float(value):.0f}%"
+
+
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     from runner.reporting import write_section
     from sb3_slil.tasks import TASK_IDS
 
     latest = {(r.get("env_id") or r["task"]): r for r in rows}  # the last row of a task wins
     lines = [
-        "| task | expert | algorithm | random | expert ep. length | mode frequencies | RL-Zoo TRPO | steps/mode | "
-        "expert final distance, median / mean (cm) | expert within 5 cm | per-mode expert alone: median final "
-        "distance per mode (cm) |",
-        "|---|---:|---|---:|---:|---|---:|---:|---:|---:|---|",
+        "| task | expert | algorithm | random | expert ep. length | expert episodes to the time limit | "
+        "mode frequencies | RL-Zoo TRPO | steps/mode | expert final distance, median / mean (cm) | "
+        "expert within 5 cm | per-mode expert alone: median final distance per mode (cm) |",
+        "|---|---:|---|---:|---:|---:|---|---:|---:|---:|---:|---|",
     ]
     for env_id in TASK_IDS:
         if env_id not in latest:
-            lines.append(f"| {env_id} | not trained yet | | | | | {ZOO_TRPO.get(env_id, '—')} | | | | |")
+            lines.append(f"| {env_id} | not trained yet | | | | | | {ZOO_TRPO.get(env_id, '—')} | | | | |")
             continue
         r = latest[env_id]
         distance, near = _distance(r)
         lines.append(
             f"| {env_id} | {float(r['expert_mean']):.1f} ± {float(r['expert_std']):.1f} | {r['algo'].upper()} | "
             f"{float(r['random_mean']):.1f} ± {float(r['random_std']):.1f} | {float(r['expert_length']):.0f} | "
-            f"{r['mode_frequencies'] or '—'} | {r['zoo_trpo'] or '—'} | "
+            f"{_share(r.get('expert_full_length'))} | {r['mode_frequencies'] or '—'} | {r['zoo_trpo'] or '—'} | "
             f"{' / '.join(f'{int(float(x)):,}' for x in str(r['train_steps_per_mode']).split())} | {distance} | "
             f"{near} | {_mode_distances(r)} |"
         )
