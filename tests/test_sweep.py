@@ -401,8 +401,8 @@ def test_tiny_expert_table_cell_runs_keeps_old_rows_and_leaves_the_bundled_stats
     assert float(new["expert_mean"]) > 400 and new["installed"] == "" and new["expert_final_distance_mean"] == ""
     assert stats_path("CartPole-v1").read_bytes() == bundled  # no install, no write
     section = (tmp_path / "RESULTS.md").read_text()
-    assert ("| sb3_slil/Reacher4-v0 | -3.0 ± 0.9 | TRPO | -37.7 ± 3.5 | 50 | — | 0.26 0.26 0.26 0.22 | — | 200,000 | "
-            "— | — |") in section  # an old row, shown
+    assert ("| sb3_slil/Reacher4-v0 | -3.0 ± 0.9 | TRPO | -37.7 ± 3.5 | 50 | — | 0.26 0.26 0.26 0.22 | — | "
+            "200,000 | — | — |") in section  # an old row, shown
     assert "| CartPole-v1 | 500.0 ± 0.0 |" in section and "| 100,000 | — | — |" in section  # the new row wins
 
 
@@ -410,7 +410,8 @@ def test_expert_table_report_only_keeps_the_rows_from_before_the_runner(tmp_path
     _copy_rows_from_before_the_runner("expert_table", tmp_path)
     assert sweep.main(["expert_table", "--report-only", "--results-dir", str(tmp_path)]) == 0
     section = (tmp_path / "RESULTS.md").read_text()
-    assert "| Hopper-v4 | 2826.6 ± 946.4 | TRPO | 16.1 ± 11.2 | 705 | — | — | 3618.4 | 1,000,000 | — | — |" in section
+    assert "| Hopper-v4 | 2826.6 ± 946.4 | TRPO | 16.1 ± 11.2 | 705 | — | — | 3618.4 | 1,000,000 | — | — |" \
+        in section
     assert "50 fresh episodes each (seeds from 1000)" in section
     from runner.store import ResultStore
 
