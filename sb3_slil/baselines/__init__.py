@@ -6,7 +6,7 @@ progress_bar=False)``, SB3's ``predict(obs, state=None, episode_start=None, dete
 through SB3's logger.  The methods that are PPO with something added (SLIL, the KDE-density SLIL, DRIL) are SB3
 algorithm classes; BC and GAIL are ``imitation``'s, wrapped.  One module a method:
 
-- ``slil`` — :class:`sb3_slil.SLIL` itself;
+- ``slil`` — :class:`sb3_slil.SLIL` itself (built by :mod:`sb3_slil.slil.builder`);
 - ``bc`` — :mod:`sb3_slil.baselines.bc` (``imitation`` BC with the paper's 70/30 protocol);
 - ``gail`` — :mod:`sb3_slil.baselines.gail` (``imitation`` GAIL, SB3 PPO generator);
 - ``kde`` — :mod:`sb3_slil.baselines.kde` (SLIL with ``imitation``'s KDE state density for the DCNF);

@@ -1,133 +1,27 @@
-"""What every baseline needs before its own algorithm starts: the env, the demonstrations and the task's PPO
-settings, read and checked the same way for every method, so a comparison differs only in the method.
+"""What every baseline needs before its own algorithm starts: the demonstrations and the task's PPO settings, read
+and checked the same way for every method, so a comparison differs only in the method.
+
+The helpers SLIL shares with the baselines live below both, in :mod:`sb3_slil.common` (argument checks in
+``checks``, the VecEnv and its VecNormalize in ``vec_env``, expert pairs and batches in ``expert_data``); they are
+imported here too, where the baselines have always found them.
 """
 
 from __future__ import annotations
 
-import inspect
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+from typing import List, Optional, Sequence, Union
 
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from sb3_slil.common.checks import check_seed, non_negative_int, positive_float, positive_int
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.expert_data import expert_pairs
+from sb3_slil.common.vec_env import find_normalize, install_beneath_normalize, make_env
+from sb3_slil.common.zoo_config import ppo_settings, slil_only_keys, task_config
 
 DemonstrationsLike = Union[None, str, Path, Sequence]
-
-
-def positive_int(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise SLILInputError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
-
-
-def non_negative_int(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise SLILInputError(f"{name} must be an integer >= 0, got {value!r}")
-    return int(value)
-
-
-#: seeds reach ``np.random.seed`` (SB3's ``set_random_seed``), which takes integers in [0, 2**32)
-MAX_SEED = 2 ** 32
-
-
-def check_seed(value: Any, name: str = "seed") -> Optional[int]:
-    """A seed as SB3 takes it: an integer in [0, 2**32), or None (unseeded)."""
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value < MAX_SEED:
-        raise SLILInputError(f"{name} must be an integer in [0, 2**32) or None, got {value!r}")
-    return int(value)
-
-
-def positive_float(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not 0 < value < float("inf"):
-        raise SLILInputError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
-
-
-def slil_only_keys() -> List[str]:
-    """SLIL's constructor arguments that PPO does not take (a PPO-based baseline drops them from slil.yml)."""
-    from stable_baselines3 import PPO
-
-    from sb3_slil.slil import SLIL
-
-    ppo = set(inspect.signature(PPO.__init__).parameters)
-    return sorted(set(inspect.signature(SLIL.__init__).parameters) - ppo - {"ppo_kwargs"})
-
-
-def task_config(env_id: Optional[str]):
-    """The task's entry in slil.yml (the PPO settings every PPO-based method shares); for an env without one (any
-    env but the paper's tasks, or one without an id) slil.yml's ``default`` entry."""
-    from sb3_slil.common.zoo_config import slil_config
-
-    return slil_config(env_id)
-
-
-def ppo_settings(env_id: Optional[str], hyperparams: Dict[str, Any],
-                 keep_slil_keys: bool = False) -> Tuple[Dict[str, Any], int, Any]:
-    """(algorithm kwargs, n_envs, VecNormalize kwargs or None) for a PPO-based method on ``env_id``: the task's
-    slil.yml entry (without SLIL's own keys unless ``keep_slil_keys``), then ``hyperparams`` (``n_envs`` and
-    ``normalize`` among them) on top.  A ``policy_kwargs`` string is read as RL-Zoo reads its files'
-    (``"dict(net_arch=[64, 64], activation_fn=nn.ReLU)"``, without ``eval``), so a sweep's JSON overrides can
-    name an activation."""
-    from sb3_slil.common.zoo_config import parse_policy_kwargs, vecnormalize_kwargs
-
-    config = task_config(env_id)
-    dropped = set() if keep_slil_keys else set(slil_only_keys())
-    kwargs = {k: v for k, v in (config.algo_kwargs if config else {}).items() if k not in dropped}
-    kwargs.update(hyperparams)
-    if isinstance(kwargs.get("policy_kwargs"), str):
-        kwargs["policy_kwargs"] = parse_policy_kwargs(kwargs["policy_kwargs"], "policy_kwargs")
-    n_envs = positive_int(kwargs.pop("n_envs", config.n_envs if config else 1), "n_envs")
-    normalize = config.normalize_kwargs if config else None
-    if "normalize" in kwargs:
-        normalize = vecnormalize_kwargs(kwargs.pop("normalize"), "normalize")
-    if normalize is not None and "gamma" in kwargs:
-        normalize = {**normalize, "gamma": kwargs["gamma"]}  # as RL-Zoo: VecNormalize discounts like the algorithm
-    return kwargs, n_envs, normalize
-
-
-def make_env(env: Union[str, VecEnv], n_envs: int, normalize: Optional[Dict[str, Any]], seed: int) -> VecEnv:
-    """A VecEnv from an env id (``n_envs`` copies seeded from ``seed``, VecNormalize on top as RL-Zoo puts it), or
-    the caller's own VecEnv unchanged."""
-    from sb3_slil.common.spaces import check_state_space
-
-    if isinstance(env, VecEnv):
-        check_state_space(env.observation_space, env_id_of(env) or "the env")
-        return env
-    if not isinstance(env, str):
-        raise SLILInputError(f"env must be an env id or a VecEnv, got {type(env).__name__}")
-    from stable_baselines3.common.env_util import make_vec_env
-
-    venv = make_vec_env(env, n_envs=n_envs, seed=seed)
-    check_state_space(venv.observation_space, env)
-    return VecNormalize(venv, **normalize) if normalize is not None else venv
-
-
-def find_normalize(venv: VecEnv) -> Tuple[Optional[VecNormalize], VecEnv]:
-    """(the innermost VecNormalize of the stack or None, what it wraps or the whole stack): a wrapper that must see
-    raw states goes beneath it."""
-    holder: Optional[VecNormalize] = None
-    inner: VecEnv = venv
-    while isinstance(inner, VecEnvWrapper):
-        if isinstance(inner, VecNormalize):
-            holder = inner
-        inner = inner.venv
-    return holder, (holder.venv if holder is not None else venv)
-
-
-def install_beneath_normalize(venv: VecEnv, make_wrapper: Callable[[VecEnv], VecEnv]) -> Tuple[VecEnv, VecEnv]:
-    """Put ``make_wrapper(raw)`` beneath the stack's VecNormalize (on top when there is none), as RL-Zoo applies
-    VecNormalize after the env wrappers; returns (the stack's top, the new wrapper)."""
-    holder, inner = find_normalize(venv)
-    wrapper = make_wrapper(inner)
-    if holder is None:
-        return wrapper, wrapper
-    holder.venv = wrapper
-    return venv, wrapper
 
 
 def load_demonstrations(demonstrations: DemonstrationsLike, env_id: Optional[str], observation_space,
@@ -210,13 +104,6 @@ class StateActionRewardVecWrapper(VecEnvWrapper):
             info["original_env_rew"] = reward
         self._obs = obs
         return obs, scored, dones, infos
-
-
-def expert_pairs(trajectories: Sequence) -> Tuple[np.ndarray, np.ndarray]:
-    """All (state, action) pairs of the trajectories: obs (float32) and acts."""
-    obs = np.concatenate([t.obs[:-1] for t in trajectories]).astype(np.float32)
-    acts = np.concatenate([t.acts for t in trajectories])
-    return obs, acts
 
 
 __all__ = ["check_seed", "env_id_of", "expert_pairs", "find_normalize", "imitation_logger",

@@ -58,6 +58,7 @@ from sb3_slil.baselines.common import (
 from sb3_slil.common.ensemble import StackedPolicies, member_network
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.expert_data import expert_batch
 from sb3_slil.common.imitation_ppo import ImitationPPO
 from sb3_slil.common.safe_zip import SafeSaveLoad
 from sb3_slil.slil.policies import CnnPolicy, MixtureMlpPolicy, MlpPolicy, MultiInputPolicy
@@ -321,13 +322,7 @@ class DRIL(SafeSaveLoad, ImitationPPO):
     # ------------------------------------------------------------------------------------------------- loop
     def _expert_batch(self, size: int):
         index = np.random.randint(0, len(self._expert_obs), size=size)
-        obs = self._expert_obs[index]
-        normalizer = self.get_vec_normalize_env()
-        if normalizer is not None:
-            obs = normalizer.normalize_obs(obs)  # the policy's view of the expert states
-        acts_dtype = th.long if isinstance(self.action_space, spaces.Discrete) else th.float32
-        return (th.as_tensor(obs, dtype=th.float32, device=self.device),
-                th.as_tensor(self._expert_acts[index], device=self.device, dtype=acts_dtype))
+        return expert_batch(self, self._expert_obs, self._expert_acts, index)
 
     def _after_minibatch_step(self, index: int) -> None:
         """Follow every PPO optimizer step by one BC step on ``bc_batch_size`` expert pairs (paper Alg. 1: the BC

@@ -67,7 +67,7 @@ class Method:
 #: every method, in the order the comparison runs and reports them (SAC's PWIL, the costliest, last)
 METHODS: Dict[str, Method] = {m.name: m for m in [
     # the KDE-density SLIL reads slil.yml too: it takes every SLIL argument, and one file keeps it on SLIL's
-    Method("slil", "sb3_slil.baselines.slil", "SLIL", zoo_config="slil.yml", zoo_sampler="sample_slil_params",
+    Method("slil", "sb3_slil.slil.builder", "SLIL", zoo_config="slil.yml", zoo_sampler="sample_slil_params",
            cost=1.1),
     Method("bc", "sb3_slil.baselines.bc", "BCLearner", env_settings=None, cost=0.0, save_format="learner"),
     Method("gail", "sb3_slil.baselines.gail", "GAILLearner", cost=1.7, save_format="learner"),

@@ -9,7 +9,7 @@ from __future__ import annotations
 import ast
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 import yaml
 
@@ -159,3 +159,46 @@ def slil_config(env_id: Optional[str], path: Optional[Path] = None) -> ZooConfig
     """
     path = Path(path) if path is not None else slil_hyperparams_file()
     return zoo_config(path, entry_key(path, env_id))
+
+
+# ----------------------------------------------------- the PPO settings every PPO-based method shares
+def slil_only_keys() -> List[str]:
+    """SLIL's constructor arguments that PPO does not take (a PPO-based baseline drops them from slil.yml)."""
+    import inspect
+
+    from stable_baselines3 import PPO
+
+    from sb3_slil.slil import SLIL
+
+    ppo = set(inspect.signature(PPO.__init__).parameters)
+    return sorted(set(inspect.signature(SLIL.__init__).parameters) - ppo - {"ppo_kwargs"})
+
+
+def task_config(env_id: Optional[str]):
+    """The task's entry in slil.yml (the PPO settings every PPO-based method shares); for an env without one (any
+    env but the paper's tasks, or one without an id) slil.yml's ``default`` entry."""
+    return slil_config(env_id)
+
+
+def ppo_settings(env_id: Optional[str], hyperparams: Dict[str, Any],
+                 keep_slil_keys: bool = False) -> Tuple[Dict[str, Any], int, Any]:
+    """(algorithm kwargs, n_envs, VecNormalize kwargs or None) for a PPO-based method on ``env_id``: the task's
+    slil.yml entry (without SLIL's own keys unless ``keep_slil_keys``), then ``hyperparams`` (``n_envs`` and
+    ``normalize`` among them) on top.  A ``policy_kwargs`` string is read as RL-Zoo reads its files'
+    (``"dict(net_arch=[64, 64], activation_fn=nn.ReLU)"``, without ``eval``), so a sweep's JSON overrides can
+    name an activation."""
+    from sb3_slil.common.checks import positive_int
+
+    config = task_config(env_id)
+    dropped = set() if keep_slil_keys else set(slil_only_keys())
+    kwargs = {k: v for k, v in (config.algo_kwargs if config else {}).items() if k not in dropped}
+    kwargs.update(hyperparams)
+    if isinstance(kwargs.get("policy_kwargs"), str):
+        kwargs["policy_kwargs"] = parse_policy_kwargs(kwargs["policy_kwargs"], "policy_kwargs")
+    n_envs = positive_int(kwargs.pop("n_envs", config.n_envs if config else 1), "n_envs")
+    normalize = config.normalize_kwargs if config else None
+    if "normalize" in kwargs:
+        normalize = vecnormalize_kwargs(kwargs.pop("normalize"), "normalize")
+    if normalize is not None and "gamma" in kwargs:
+        normalize = {**normalize, "gamma": kwargs["gamma"]}  # as RL-Zoo: VecNormalize discounts like the algorithm
+    return kwargs, n_envs, normalize

@@ -27,15 +27,17 @@ from typing import Any, ClassVar, Dict, List, Optional, Sequence, Type, TypeVar,
 
 import numpy as np
 import torch as th
-from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from sb3_slil.common.checks import positive_int
 from sb3_slil.common.env_ids import check_same_env, env_id_of
 from sb3_slil.common.errors import SLILInputError
+from sb3_slil.common.expert_data import expert_batch, expert_pairs
 from sb3_slil.common.imitation_ppo import ImitationPPO
 from sb3_slil.common.safe_zip import SafeSaveLoad
 from sb3_slil.common.spaces import check_state_space
+from sb3_slil.common.vec_env import find_normalize, install_beneath_normalize
 from sb3_slil.flows.fitted import check_flow_kwargs
 from sb3_slil.rewards import DEFAULT_REWARD, check_reward_mode
 from sb3_slil.slil.buffers import DeferredRewardRolloutBuffer
@@ -51,12 +53,6 @@ ABLATIONS: Dict[str, Dict[str, Any]] = {
     "density_only": {"bc_coef": 0.0},             # the density reward alone (PPO on it, no BC term)
     "slil_raw": {"reward": "raw"},                # both terms, the paper's literal reward log P_E(s)
 }
-
-
-def _positive_int(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise SLILInputError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
 
 
 def _evaluate_critic_on_first(policy: ActorCriticPolicy, obs: th.Tensor, actions: th.Tensor, n: int):
@@ -138,10 +134,10 @@ class SLIL(SafeSaveLoad, ImitationPPO):
     def _check_settings(self) -> None:
         """Check (and normalize) SLIL's own settings: at construction, and again for a loaded model, whose
         settings come from a file (:func:`sb3_slil.common.safe_zip.check_settings`)."""
-        self.lambda_gate = _positive_int(self.lambda_gate, "lambda_gate")
-        self.bc_batch_size = _positive_int(self.bc_batch_size, "bc_batch_size")
-        self.bc_steps = None if self.bc_steps is None else _positive_int(self.bc_steps, "bc_steps")
-        self.n_demonstrations = None if self.n_demonstrations is None else _positive_int(self.n_demonstrations,
+        self.lambda_gate = positive_int(self.lambda_gate, "lambda_gate")
+        self.bc_batch_size = positive_int(self.bc_batch_size, "bc_batch_size")
+        self.bc_steps = None if self.bc_steps is None else positive_int(self.bc_steps, "bc_steps")
+        self.n_demonstrations = None if self.n_demonstrations is None else positive_int(self.n_demonstrations,
                                                                                            "n_demonstrations")
         bc_coef = self.bc_coef
         if isinstance(bc_coef, bool) or not isinstance(bc_coef, numbers.Real) or not 0 <= bc_coef < float("inf"):
@@ -194,9 +190,7 @@ class SLIL(SafeSaveLoad, ImitationPPO):
         trajectories = resolve_demonstrations(demonstrations, env_id, self.observation_space, self.action_space,
                                               self.n_demonstrations, self.allow_other_env)
         self._demonstration_trajectories = trajectories
-        obs = np.concatenate([t.obs[:-1] for t in trajectories]).astype(np.float32)
-        acts = np.concatenate([t.acts for t in trajectories])
-        return obs, acts
+        return expert_pairs(trajectories)
 
     def _default_flow(self, env_id: Optional[str]):
         """The flow when none is given: a paper task's bundled one (its id; with ``n_demonstrations``, the one of
@@ -219,31 +213,25 @@ class SLIL(SafeSaveLoad, ImitationPPO):
         VecNormalize's reward normalization is switched off: it would see the env's reward (or the deferred
         zeros), not the density reward PPO trains on, which is already calibrated.
         """
-        holder: Optional[VecEnvWrapper] = None
         inner: VecEnv = env
         while isinstance(inner, VecEnvWrapper):
-            if isinstance(inner, VecDCNFRewardWrapper):
+            if isinstance(inner, VecDCNFRewardWrapper):  # set_env() on an env that has it already
                 self.reward_wrapper = inner
                 return
-            if isinstance(inner, VecNormalize):
-                holder = inner
             inner = inner.venv
+        holder, _ = find_normalize(env)
         if flow is None:
             flow = self._default_flow(env_id_of(env))
         deferred = issubclass(self.rollout_buffer_class, DeferredRewardRolloutBuffer)
         wrapper_args = dict(flow=flow, reward=self.reward, reward_min=self.reward_min, reward_max=self.reward_max,
                             absorbing=self.absorbing, device=self.device, deferred=deferred,
                             n_trajectories=self.n_demonstrations)
-        if holder is None:
-            self.reward_wrapper = VecDCNFRewardWrapper(env, **wrapper_args)
-            self.env = self.reward_wrapper
-        else:
-            if holder.norm_reward:
-                warnings.warn("SLIL switches off VecNormalize's reward normalization (it would normalize the "
-                              "env's reward, not the density reward)", stacklevel=3)
-                holder.norm_reward = False
-            self.reward_wrapper = VecDCNFRewardWrapper(holder.venv, **wrapper_args)
-            holder.venv = self.reward_wrapper
+        if holder is not None and holder.norm_reward:
+            warnings.warn("SLIL switches off VecNormalize's reward normalization (it would normalize the env's "
+                          "reward, not the density reward)", stacklevel=3)
+            holder.norm_reward = False
+        self.env, self.reward_wrapper = install_beneath_normalize(
+            env, lambda raw: VecDCNFRewardWrapper(raw, **wrapper_args))
 
     def set_env(self, env, force_reset: bool = True) -> None:
         super().set_env(env, force_reset)
@@ -328,17 +316,7 @@ class SLIL(SafeSaveLoad, ImitationPPO):
         return values, log_prob[:n], None if entropy is None else entropy[:n], bc_loss
 
     def _expert_batch(self, index: np.ndarray):
-        obs = self._expert_obs[index]
-        normalizer = self.get_vec_normalize_env()
-        if normalizer is not None:
-            obs = normalizer.normalize_obs(obs)  # the policy's view of the expert states
-        obs_t = th.as_tensor(obs, dtype=th.float32, device=self.device)
-        acts = self._expert_acts[index]
-        if isinstance(self.action_space, spaces.Discrete):
-            acts_t = th.as_tensor(acts, dtype=th.long, device=self.device)
-        else:
-            acts_t = th.as_tensor(acts, dtype=th.float32, device=self.device)
-        return obs_t, acts_t
+        return expert_batch(self, self._expert_obs, self._expert_acts, index)
 
     def _train_bc(self, steps: Optional[int] = None, batch_size: Optional[int] = None) -> None:
         """The first term of Eq. 4: gradient steps on −bc_coef · log π(a_E | s_E) over expert minibatches.

@@ -1,12 +1,14 @@
-"""``slil``: SLIL itself ("SLIL: Stabilized Likelihood-based Imitation Learning", ICLR 2022 submission on
-OpenReview), built the way RL-Zoo builds it from ``slil.yml`` so that it meets the other methods on equal terms.
+"""SLIL ("SLIL: Stabilized Likelihood-based Imitation Learning", ICLR 2022 submission on OpenReview) built the way
+RL-Zoo builds it from ``slil.yml``: what ``make_learner("slil", ...)`` calls, so that SLIL meets the baselines on
+equal terms.
 """
 
 from __future__ import annotations
 
-from sb3_slil.baselines.common import make_env, ppo_settings
 from sb3_slil.common.env_ids import env_id_of
-from sb3_slil.slil import SLIL
+from sb3_slil.common.vec_env import make_env
+from sb3_slil.common.zoo_config import ppo_settings
+from sb3_slil.slil.slil import SLIL
 
 
 def build(env, demonstrations=None, n_demonstrations=None, seed: int = 0, device="auto", **hyperparams) -> SLIL:
