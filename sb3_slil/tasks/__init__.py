@@ -70,8 +70,10 @@ TASKS: Dict[str, Task] = {
         Task(f"{NAMESPACE}/Reacher2-v0", _reacher_modes(2), "ReacherBulletEnv-v0", n_timesteps=200_000),
         Task(f"{NAMESPACE}/Reacher4-v0", _reacher_modes(4), "ReacherBulletEnv-v0", n_timesteps=200_000),
         Task("Hopper-v4", zoo_hyperparams="Hopper-v4"),
-        # RL-Zoo's 1M steps left this expert falling after ~300 steps in most episodes; 2M steps, resumed.
-        Task("Walker2d-v4", zoo_hyperparams="Walker2d-v4", n_timesteps=2_000_000),
+        # RL-Zoo's 1M steps left this expert falling after ~300 steps in most episodes; at 2M it still fell in
+        # 15-28% of episodes (7 of its 25 demonstrations); resumed to 3M (seed 0), where fresh episodes and all 25
+        # demonstrations run to the time limit (expert table).
+        Task("Walker2d-v4", zoo_hyperparams="Walker2d-v4", n_timesteps=3_000_000),
         Task("HalfCheetah-v4", zoo_hyperparams="HalfCheetah-v4"),
         Task(
             f"{NAMESPACE}/HalfCheetah2-v0",
