@@ -80,7 +80,9 @@ TASKS: Dict[str, Task] = {
             (Mode({"direction": 1}, 0.5, same_expert_as="HalfCheetah-v4"), Mode({"direction": -1}, 0.5)),
             "HalfCheetah-v4",
         ),
-        Task("Ant-v4", zoo_hyperparams="Ant-v4"),
+        # RL-Zoo's 1M steps (seed 0) gave 3205 +- 1041 with falls; 3M steps (seed 1) run every fresh episode to the
+        # time limit (expert table)
+        Task("Ant-v4", zoo_hyperparams="Ant-v4", n_timesteps=3_000_000),
         # TRPO at 1M steps fell after ~160 steps (return ~870), and TRPO needs far more than two cores allow to
         # run Humanoid; SAC with RL-Zoo's sac.yml entry is the sample-efficient choice (the corrections issue
         # allows SAC or PPO). RL-Zoo's budget is 2M; the run was checked every 100k steps and 500k already met
