@@ -42,3 +42,24 @@ def test_slil_reaches_the_reacher4_targets():
     model = _train("sb3_slil/Reacher4-v0", "slil", 50_000)
     result = evaluate_learner(model, "sb3_slil/Reacher4-v0", 20, 10_000, model.get_vec_normalize_env())
     assert result["near_target"] >= 0.7 and result["scaled_return"] >= 0.9
+
+
+#: the experts issue's bars: (mean return over fresh episodes, share of them that run to the time limit)
+EXPERT_BARS = {"Walker2d-v4": (4500.0, 0.95), "Ant-v4": (4500.0, 0.95), "Hopper-v4": (3400.0, 0.95)}
+
+
+@pytest.mark.parametrize("env_id", [
+    "Walker2d-v4", "Ant-v4",
+    pytest.param("Hopper-v4", marks=pytest.mark.xfail(strict=True, reason=(
+        "the bundled Hopper expert (TRPO, 1M steps, seed 0) falls in most episodes (2827 +- 946, 705 steps); "
+        "retraining with TRPO (seed 1 to 2.5M, seed 0 resumed to 1.75M) did not reach the bar (experts issue)"))),
+])
+def test_bundled_expert_meets_the_experts_issue_bar(env_id):
+    """A learner's scaled return 1 must mean "as good as the expert": the expert must not fall (50 fresh episodes,
+    seeds from 2000, which neither the bundled statistics (1000+) nor the demonstrations (0) used)."""
+    from sb3_slil.experts import load_expert
+    from sb3_slil.experts.evaluation import play
+
+    result = play(load_expert(env_id, seed=2000), env_id, 50, seed=2000)
+    floor, full = EXPERT_BARS[env_id]
+    assert result["mean"] >= floor and result["full_length"] >= full, result
