@@ -52,7 +52,8 @@ EXPERT_BARS = {"Walker2d-v4": (4500.0, 0.95), "Ant-v4": (4500.0, 0.95), "Hopper-
     "Walker2d-v4", "Ant-v4",
     pytest.param("Hopper-v4", marks=pytest.mark.xfail(strict=True, reason=(
         "the bundled Hopper expert (TRPO, 1M steps, seed 0) falls in most episodes (2827 +- 946, 705 steps); "
-        "retraining with TRPO (seed 1 to 2.5M, seed 0 resumed to 1.75M) did not reach the bar (experts issue)"))),
+        "retraining with TRPO (seed 1 to 2.5M, seed 0 resumed to 1.75M, seed 2 to 1.5M) did not reach the bar "
+        "(experts issue)"))),
 ])
 def test_bundled_expert_meets_the_experts_issue_bar(env_id):
     """A learner's scaled return 1 must mean "as good as the expert": the expert must not fall (50 fresh episodes,
