@@ -58,7 +58,7 @@ from sb3_slil.baselines.common import (
 from sb3_slil.common.ensemble import StackedPolicies, member_network
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
-from sb3_slil.common.expert_data import expert_batch
+from sb3_slil.common.expert_data import bc_step, expert_batch
 from sb3_slil.common.imitation_ppo import ImitationPPO
 from sb3_slil.common.safe_zip import SafeSaveLoad
 from sb3_slil.slil.policies import CnnPolicy, MixtureMlpPolicy, MlpPolicy, MultiInputPolicy
@@ -329,14 +329,7 @@ class DRIL(SafeSaveLoad, ImitationPPO):
         loss is minimized alongside the RL cost)."""
         if self.bc_coef == 0:
             return
-        obs, acts = self._expert_batch(self.bc_batch_size)
-        _, log_prob, _ = self.policy.evaluate_actions(obs, acts)
-        loss = -self.bc_coef * log_prob.mean()
-        self.policy.optimizer.zero_grad()
-        loss.backward()
-        th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-        self.policy.optimizer.step()
-        self._bc_losses.append(loss.item())
+        self._bc_losses.append(bc_step(self, *self._expert_batch(self.bc_batch_size), self.bc_coef))
 
     def train(self) -> None:
         self._bc_losses: List[float] = []

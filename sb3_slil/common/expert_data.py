@@ -1,4 +1,5 @@
-"""Expert (state, action) pairs and the minibatches of them that a BC term trains on, shared by SLIL and DRIL."""
+"""Expert (state, action) pairs, the minibatches of them and the BC step a BC term trains with, shared by SLIL and
+DRIL."""
 
 from __future__ import annotations
 
@@ -29,4 +30,16 @@ def expert_batch(model, obs: np.ndarray, acts: np.ndarray, index: np.ndarray) ->
             th.as_tensor(acts[index], dtype=acts_dtype, device=model.device))
 
 
-__all__ = ["expert_batch", "expert_pairs"]
+def bc_step(model, obs: th.Tensor, acts: th.Tensor, bc_coef: float) -> float:
+    """One gradient step of ``model``'s policy on the BC loss −bc_coef · mean log π(a_E|s_E) of one expert batch,
+    with PPO's gradient clipping and optimizer; returns the loss."""
+    _, log_prob, _ = model.policy.evaluate_actions(obs, acts)
+    loss = -bc_coef * log_prob.mean()
+    model.policy.optimizer.zero_grad()
+    loss.backward()
+    th.nn.utils.clip_grad_norm_(model.policy.parameters(), model.max_grad_norm)
+    model.policy.optimizer.step()
+    return loss.item()
+
+
+__all__ = ["bc_step", "expert_batch", "expert_pairs"]

@@ -30,7 +30,7 @@ from gymnasium import spaces
 
 from sb3_slil.common.atomic import atomic_path
 from sb3_slil.common.errors import SLILInputError
-from sb3_slil.common.safe_zip import build_space, describe_space, open_zip, policy_kwarg_classes
+from sb3_slil.common.safe_zip import build_space, describe_space, open_zip, policy_kwarg_classes, read_json_member
 
 SETTINGS_MEMBER = "sb3_slil_learner.json"
 WEIGHTS_MEMBER = "weights.pth"
@@ -123,13 +123,7 @@ def read_header(path: Union[str, Path]) -> Dict[str, Any]:
             if "data" in names:
                 raise LegacyLearner(path)
             raise SLILInputError(f"{path}: not a sb3_slil learner (no {SETTINGS_MEMBER} member)")
-        if archive.getinfo(SETTINGS_MEMBER).file_size > MAX_SETTINGS_BYTES:
-            raise SLILInputError(f"{path}: {SETTINGS_MEMBER} is larger than {MAX_SETTINGS_BYTES} bytes")
-        text = archive.read(SETTINGS_MEMBER)
-    try:
-        header = json.loads(text)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SLILInputError(f"{path}: {SETTINGS_MEMBER} is not JSON ({exc})") from None
+        header = read_json_member(archive, path, SETTINGS_MEMBER, MAX_SETTINGS_BYTES)
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise SLILInputError(f"{path}: {SETTINGS_MEMBER} is not a sb3_slil learner description")
     if header.get("version") != FORMAT_VERSION:

@@ -452,19 +452,24 @@ def open_zip(path: PathOrFile) -> Iterator[zipfile.ZipFile]:
                              f"({exc!s:.80})") from None
 
 
+def read_json_member(archive: zipfile.ZipFile, path: PathOrFile, member: str, max_bytes: int) -> Any:
+    """The JSON of ``member`` of an open zip, refused in one line naming ``path`` when it is larger than
+    ``max_bytes`` (what a file can make a load allocate) or not JSON."""
+    if archive.getinfo(member).file_size > max_bytes:
+        raise SLILInputError(f"{path}: {member} is larger than {max_bytes} bytes")
+    try:
+        return json.loads(archive.read(member))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SLILInputError(f"{path}: {member} is not JSON ({exc})") from None
+
+
 def read_description(path: PathOrFile) -> Dict[str, Any]:
     """The checked header of ``path``'s :data:`SAFE_MEMBER` (the rest is checked as the model is built)."""
     path = _zip_name(path)
     with open_zip(path) as archive:
         if SAFE_MEMBER not in archive.namelist():
             raise MissingDescription(path)
-        if archive.getinfo(SAFE_MEMBER).file_size > MAX_DESCRIPTION_BYTES:
-            raise SLILInputError(f"{path}: {SAFE_MEMBER} is larger than {MAX_DESCRIPTION_BYTES} bytes")
-        text = archive.read(SAFE_MEMBER)
-    try:
-        description = json.loads(text)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SLILInputError(f"{path}: {SAFE_MEMBER} is not JSON ({exc})") from None
+        description = read_json_member(archive, path, SAFE_MEMBER, MAX_DESCRIPTION_BYTES)
     if not isinstance(description, dict) or description.get("format") != FORMAT:
         raise SLILInputError(f"{path}: {SAFE_MEMBER} is not an sb3_slil description")
     if description.get("version") != FORMAT_VERSION:

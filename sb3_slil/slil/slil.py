@@ -33,7 +33,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from sb3_slil.common.checks import positive_int
 from sb3_slil.common.env_ids import check_same_env, env_id_of
 from sb3_slil.common.errors import SLILInputError
-from sb3_slil.common.expert_data import expert_batch, expert_pairs
+from sb3_slil.common.expert_data import bc_step, expert_batch, expert_pairs
 from sb3_slil.common.imitation_ppo import ImitationPPO
 from sb3_slil.common.safe_zip import SafeSaveLoad
 from sb3_slil.common.spaces import check_state_space
@@ -333,14 +333,7 @@ class SLIL(SafeSaveLoad, ImitationPPO):
         losses = []
         for _ in range(steps):
             index = np.random.randint(0, len(self._expert_obs), size=batch_size)
-            obs, acts = self._expert_batch(index)
-            _, log_prob, _ = self.policy.evaluate_actions(obs, acts)
-            loss = -self.bc_coef * log_prob.mean()
-            self.policy.optimizer.zero_grad()
-            loss.backward()
-            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-            self.policy.optimizer.step()
-            losses.append(loss.item())
+            losses.append(bc_step(self, *self._expert_batch(index), self.bc_coef))
         self.logger.record("train/bc_loss", float(np.mean(losses)) if losses else float("nan"))
         self.logger.record("train/bc_steps", steps)
 
