@@ -295,3 +295,41 @@ def test_play_reports_the_share_of_episodes_that_run_to_the_time_limit():
     env = gym.make("CartPole-v1")
     assert play(RandomPolicy(env.action_space, 0), "CartPole-v1", 3, seed=0)["full_length"] == 0.0
     assert play(load_expert("CartPole-v1"), "CartPole-v1", 3, seed=0)["full_length"] == 1.0
+
+
+def _scripted_evaluations(monkeypatch, returns):
+    """SB3's EvalCallback sees these mean returns, one per evaluation, in order (each of one episode)."""
+    import stable_baselines3.common.callbacks as callbacks
+
+    scores = iter(returns)
+    monkeypatch.setattr(callbacks, "evaluate_policy", lambda *a, **k: ([next(scores)], [200]))
+
+
+def test_select_best_installs_the_checkpoint_that_scored_highest_and_a_resumed_run_must_beat_it(
+        tmp_path, monkeypatch):
+    out, runs = tmp_path / "e", tmp_path / "r"
+    # CartPole's TRPO collects 1024 steps a rollout (2 envs × 512): evaluations at 512, 1024, 1536, 2048 steps
+    _scripted_evaluations(monkeypatch, [10.0, 30.0, 20.0, 15.0])
+    train_expert("CartPole-v1", out, runs, n_timesteps=2048, progress_bar=False, select="best", select_every=512)
+    run = ModeRun(runs / "mode0")
+    selected = json.loads((out / "expert.json").read_text())["modes"][0]["selected"]
+    assert selected["mean_return"] == 30.0 and selected["num_timesteps"] == 1024
+    assert load_expert(out).model.num_timesteps == 1024, "the installed expert is the second evaluation's model"
+    assert [p.name for p in runs.glob("mode0/best-*")] == ["best-000001024"], "older bests are removed"
+
+    _scripted_evaluations(monkeypatch, [25.0, 20.0, 22.0, 18.0])  # a resumed run that never beats 30
+    train_expert("CartPole-v1", out, runs, n_timesteps=4096, progress_bar=False, select="best", select_every=512)
+    assert load_expert(out).model.num_timesteps == 1024, "a resumed run forgot the score it had to beat"
+    _scripted_evaluations(monkeypatch, [25.0, 40.0, 35.0, 20.0])  # evaluations at 4608 ... 6144: 40 beats 30
+    train_expert("CartPole-v1", out, runs, n_timesteps=6144, progress_bar=False, select="best", select_every=512)
+    assert json.loads((run.best / "selection.json").read_text())["mean_return"] == 40.0
+    assert load_expert(out).model.num_timesteps == 5120
+
+
+def test_select_best_on_a_run_trained_without_selection_is_one_clear_line(tmp_path):
+    from sb3_slil.common.errors import SLILInputError
+
+    train_expert("CartPole-v1", tmp_path / "e", tmp_path / "r", n_timesteps=512, progress_bar=False)
+    with pytest.raises(SLILInputError, match="kept no best checkpoint"):
+        train_expert("CartPole-v1", tmp_path / "e", tmp_path / "r", n_timesteps=512, progress_bar=False,
+                     select="best")

@@ -29,6 +29,11 @@ def _parser() -> ArgumentParser:
     train.add_argument("--run-dir", type=Path, default=None, help="checkpoint folder (default: in the cache)")
     train.add_argument("--checkpoint-every", type=positive_int, default=50_000,
                        help="env steps between checkpoints")
+    train.add_argument("--select", choices=("last", "best"), default="last",
+                       help="install the last checkpoint, or the one with the best mean return on 10 evaluation "
+                            "episodes taken every --select-every env steps (as RL-Zoo's best_model.zip)")
+    train.add_argument("--select-every", type=positive_int, default=25_000,
+                       help="env steps between the evaluations of --select best")
     train.add_argument("--mode", type=non_negative_int, action="append", default=None,
                        help="train only this mode index")
     train.add_argument("--no-progress", action="store_true")
@@ -115,7 +120,7 @@ def _run(args) -> None:
                                    f"--algo sac --env {args.env}) and record from it with `record --expert ZIP "
                                    f"--algo sac --unsafe-pickle`")
         out = train_expert(args.env, args.out, args.run_dir, args.timesteps, args.seed, args.checkpoint_every,
-                           not args.no_progress, args.mode)
+                           not args.no_progress, args.mode, args.select, args.select_every)
         print(f"expert for {args.env} in {out}")
     elif args.command == "record":
         from sb3_slil.experts.demonstrations import check_recordable, record_demonstrations

@@ -16,7 +16,7 @@ from typing import Any, Callable, Dict, Optional, Tuple
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
@@ -38,6 +38,14 @@ from sb3_slil.tasks import Task, get_task
 #: with ``allow_pickle=False`` (SB3's own ``save_replay_buffer`` pickles the buffer, and a cache folder that a
 #: cluster shares is no place to unpickle from)
 REPLAY_BUFFER = "replay_buffer.npz"
+#: the pointer file naming a run's best-scoring checkpoint folder (``best-*``; ``--select best``), written the
+#: way ``latest`` is
+BEST = "best"
+#: env seed of the selection's evaluation episodes: far from the demonstrations' (0 and 10,000) and the expert
+#: table's (1,000), so the 50 episodes that measure a selected expert are not the ones that selected it
+SELECTION_SEED = 50_000
+#: episodes per selection evaluation
+SELECTION_EPISODES = 10
 #: the arrays of SB3's ``ReplayBuffer`` that hold its transitions (``next_observations`` is None when the buffer
 #: optimizes memory)
 _BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
@@ -75,6 +83,21 @@ class _Checkpointer(BaseCallback):
         self.run.save_checkpoint(self.model)
 
 
+class _SaveBest(BaseCallback):
+    """Called by SB3's ``EvalCallback`` on a new best mean return: keeps that model as the run's best."""
+
+    def __init__(self, run: "ModeRun"):
+        super().__init__()
+        self.run = run
+
+    def _on_step(self) -> bool:
+        evaluation = self.parent
+        self.run.save_best(self.model, {"mean_return": float(evaluation.last_mean_reward),
+                                        "episodes": evaluation.n_eval_episodes, "seed": SELECTION_SEED,
+                                        "num_timesteps": int(self.model.num_timesteps)})
+        return True
+
+
 class ModeRun:
     """The run folder of one mode of one task: checkpoints, a ``latest`` pointer and a ``done`` marker."""
 
@@ -93,6 +116,38 @@ class ModeRun:
         """Env steps of the finished run (0 while it is unfinished)."""
         marker = self.directory / "done.json"
         return int(json.loads(marker.read_text())["num_timesteps"]) if marker.is_file() else 0
+
+    @property
+    def best(self) -> Optional[Path]:
+        """The best-scoring checkpoint of a run trained with selection (``--select best``), or None."""
+        pointer = self.directory / BEST
+        if not pointer.is_file():
+            return None
+        best = self.directory / pointer.read_text().strip()
+        return best if (best / "model.zip").is_file() and (best / "selection.json").is_file() else None
+
+    def best_score(self) -> float:
+        """The mean return that selected :attr:`best` (-inf without one): a resumed run has to beat it."""
+        best = self.best
+        return -np.inf if best is None else float(json.loads((best / "selection.json").read_text())["mean_return"])
+
+    def save_best(self, model, selection: Dict[str, Any]) -> Path:
+        """Write ``model``, its VecNormalize statistics and ``selection`` (its score) into a ``best-*`` folder,
+        then point :data:`BEST` at it (one ``os.replace``, as for ``latest``) and drop the previous best."""
+        best = self.directory / f"{BEST}-{model.num_timesteps:09d}"
+        if best.exists():
+            shutil.rmtree(best)
+        best.mkdir(parents=True)
+        save_model(model, best / "model.zip")
+        venv = model.get_vec_normalize_env()
+        if venv is not None:
+            save_vecnormalize(best / "vecnormalize.npz", venv)
+        (best / "selection.json").write_text(json.dumps(selection) + "\n")
+        write_text_atomic(self.directory / BEST, best.name)
+        for stale in self.directory.glob(f"{BEST}-*"):
+            if stale != best and stale.is_dir():
+                shutil.rmtree(stale, ignore_errors=True)
+        return best
 
     def save_checkpoint(self, model, extra: Optional[Dict[str, str]] = None,
                         save: Optional[Callable[[Path], None]] = None) -> Path:
@@ -229,9 +284,25 @@ def _make_venv(env_id: str, env_kwargs: Dict[str, Any], n_envs: int, seed: int,
     return venv
 
 
+def _selection(task: Task, mode_index: int, run: ModeRun, n_envs: int, normalize_kwargs, every: int):
+    """SB3's ``EvalCallback`` scoring the policy on :data:`SELECTION_EPISODES` deterministic episodes (env seed
+    :data:`SELECTION_SEED`, the true reward) every ``every`` env steps and keeping each new best in the run."""
+    eval_env = _make_venv(task.env_id, task.modes[mode_index].env_kwargs, 1, SELECTION_SEED, normalize_kwargs)
+    if isinstance(eval_env, VecNormalize):  # EvalCallback copies the training statistics in before each evaluation
+        eval_env.training, eval_env.norm_reward = False, False
+    evaluation = EvalCallback(eval_env, callback_on_new_best=_SaveBest(run), n_eval_episodes=SELECTION_EPISODES,
+                              eval_freq=max(every // n_envs, 1), deterministic=True, verbose=0)
+    evaluation.best_mean_reward = run.best_score()
+    return evaluation
+
+
 def train_mode(task: Task, mode_index: int, run: ModeRun, n_timesteps: int, seed: int,
-               checkpoint_every: int, progress_bar: bool, verbose: int = 0):
-    """Train (or resume, or skip when done) one mode's expert; returns the run's last checkpoint."""
+               checkpoint_every: int, progress_bar: bool, verbose: int = 0, select_every: Optional[int] = None):
+    """Train (or resume, or skip when done) one mode's expert; returns the run's last checkpoint.
+
+    :param select_every: also score the policy every this many env steps and keep the best one
+        (:meth:`ModeRun.best`), as RL-Zoo's ``--eval-freq`` keeps ``best_model.zip``.
+    """
     if run.latest is not None and run.done_steps() >= n_timesteps:
         return run.latest  # finished; a larger budget than before resumes from the last checkpoint
     algo = expert_algorithms()[task.expert_algo]
@@ -250,13 +321,24 @@ def train_mode(task: Task, mode_index: int, run: ModeRun, n_timesteps: int, seed
     if remaining > 0:
         checkpointer = _Checkpointer(run, checkpoint_every)
         checkpointer.verbose = int(not progress_bar)
-        model.learn(remaining, callback=checkpointer, reset_num_timesteps=latest is None,
+        callback = checkpointer if select_every is None else CallbackList(
+            [checkpointer, _selection(task, mode_index, run, n_envs, normalize_kwargs, select_every)])
+        model.learn(remaining, callback=callback, reset_num_timesteps=latest is None,
                     progress_bar=progress_bar)
     else:
         run.save_checkpoint(model)
     write_text_atomic(run.directory / "done.json", json.dumps({"num_timesteps": model.num_timesteps}) + "\n")
     venv.close()
     return run.latest
+
+
+def _selected(run: ModeRun) -> Path:
+    if run.best is None:
+        from sb3_slil.common.errors import SLILInputError
+
+        raise SLILInputError(f"{run.directory}: this run kept no best checkpoint (it was trained without "
+                             f"--select best); train it again in a new --run-dir, or install its last one")
+    return run.best
 
 
 def _manifest_or_none(directory: Path) -> Optional[Dict[str, Any]]:
@@ -279,7 +361,8 @@ def _previous_training(manifest: Optional[Dict[str, Any]], k: int) -> Dict[str, 
 
 def train_expert(env_id: str, out_dir: Optional[Path] = None, run_dir: Optional[Path] = None,
                  n_timesteps: Optional[int] = None, seed: int = 0, checkpoint_every: int = 50_000,
-                 progress_bar: bool = True, modes: Optional[list] = None) -> Path:
+                 progress_bar: bool = True, modes: Optional[list] = None, select: str = "last",
+                 select_every: int = 25_000) -> Path:
     """Train every mode of ``env_id``'s expert and write it (manifest last) to ``out_dir``.
 
     :param out_dir: where the finished expert goes; default: the package's bundled data.
@@ -290,7 +373,14 @@ def train_expert(env_id: str, out_dir: Optional[Path] = None, run_dir: Optional[
         folder's manifest said of it (an older manifest without per-mode fields: its top-level budget and
         ``seed + k``), so retraining some modes never misstates how the others were trained.  The top-level
         ``n_timesteps_per_mode`` and ``seed`` are those of this call.
+    :param select: which checkpoint becomes the expert: ``"last"``, or ``"best"`` — the one that scored the
+        highest mean return on :data:`SELECTION_EPISODES` evaluation episodes, taken every ``select_every`` env
+        steps (env seeds apart from the demonstrations' and the expert table's; the manifest records its score).
     """
+    if select not in ("last", "best"):
+        from sb3_slil.common.errors import SLILInputError
+
+        raise SLILInputError(f"select must be 'last' or 'best', not {select!r}")
     task = get_task(env_id)
     gym.spec(env_id)  # fail early, with gymnasium's own message, on an env that cannot be made
     out_dir = Path(out_dir) if out_dir is not None else expert_dir(env_id)
@@ -322,9 +412,13 @@ def train_expert(env_id: str, out_dir: Optional[Path] = None, run_dir: Optional[
             entry.update({"model": None, "normalization": None})
             entry.update(_previous_training(_manifest_or_none(source), mode.same_expert_mode))
             continue
-        checkpoint = train_mode(task, k, ModeRun(run_dir / f"mode{k}"), budget, seed + k, checkpoint_every,
-                                progress_bar)
+        run = ModeRun(run_dir / f"mode{k}")
+        checkpoint = train_mode(task, k, run, budget, seed + k, checkpoint_every, progress_bar,
+                                select_every=select_every if select == "best" else None)
         entry.update({"n_timesteps": budget, "seed": seed + k})
+        if select == "best":
+            checkpoint = _selected(run)
+            entry["selected"] = json.loads((checkpoint / "selection.json").read_text())
         strip_optimizers(checkpoint / "model.zip", out_dir / model_name)  # an expert only predicts
         if entry["normalization"]:
             copy_atomic(checkpoint / "vecnormalize.npz", out_dir / norm_name)
