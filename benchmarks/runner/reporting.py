@@ -140,7 +140,7 @@ def tail_means(rows: List[Dict[str, str]], tail: int, min_gap: int = 0):
     for (task, n_demos, method, package, seed), curve in curves.items():
         curve = last_evaluations(curve, tail, min_gap)
         summary = {"seed": int(seed), "env_steps": int(curve[-1]["env_steps"])}
-        for column in ("scaled_return", "mean_length", "final_distance", "near_target"):
+        for column in ("scaled_return", "mean_return", "mean_length", "final_distance", "near_target"):
             values = [float(r[column]) for r in curve if r.get(column) not in (None, "")]
             if values:
                 summary[column] = float(np.mean(values))
@@ -173,10 +173,15 @@ def seed_curves(rows: List[Dict[str, str]], task: str, n_demonstrations: str, me
     return curves
 
 
-def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods) -> None:
+def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods, levels=None, panel_title=None) -> None:
     """Learning curves (scaled return, mean over seeds with their min-max band), one panel per task and number
     of demonstrations, each method at its newest package version; a method evaluated once (BC: no env steps) is
-    a dashed level; expert 1, random 0."""
+    a dashed level; expert 1, random 0.
+
+    :param levels: ``{task: [(label, scaled return), ...]}``, black horizontal lines drawn in every panel of
+        that task (the comparison's learner ceilings); a task without an entry gets none.
+    :param panel_title: ``panel_title(task, n_demonstrations) -> str``; default "TASK, N demonstrations".
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -184,7 +189,7 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods) -> None:
     import numpy as np
 
     tasks = [t for t in tasks if any(r["task"] == t for r in rows)]
-    demos = sorted({r["n_demonstrations"] for r in rows}, key=int)
+    demos = sorted({r["n_demonstrations"] for r in rows}, key=lambda n: int(n or 0))
     newest = newest_packages(rows)
     if not tasks:
         return
@@ -210,9 +215,15 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods) -> None:
                     ax.plot(steps, values.mean(0), color=f"C{color}", label=label)
                     ax.fill_between(steps, values.min(0), values.max(0), color=f"C{color}", alpha=0.15)
                 drawn += 1
+            # black, in styles no method curve or reference line uses, so a ceiling never reads as a method
+            for style, (label, value) in zip(("-.", (0, (1, 1)), (0, (5, 1, 1, 1, 1, 1))),
+                                             (levels or {}).get(task, []), strict=False):
+                ax.axhline(value, color="black", lw=1.1, ls=style, label=label)
+                drawn += 1
             ax.axhline(1.0, color="gray", lw=0.8, ls="--")
             ax.axhline(0.0, color="gray", lw=0.8, ls=":")
-            ax.set_title(f"{task}, {n_demos} demonstrations", fontsize=9)
+            ax.set_title(panel_title(task, n_demos) if panel_title else f"{task}, {n_demos} demonstrations",
+                         fontsize=9)
             ax.set_xlabel("env steps")
             ax.set_ylabel("scaled return (expert 1, random 0)")
             if drawn:

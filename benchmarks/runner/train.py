@@ -1,5 +1,6 @@
 """The cell functions of trained learners: build through ``make_learner`` (SLIL from ``slil.yml`` as RL-Zoo reads
-it, like every PPO-based method), evaluate, checkpoint, reopen through ``load_learner``.
+it, like every PPO-based method), evaluate, checkpoint, reopen through ``load_learner``; plain PPO on the task's
+own reward (:func:`train_ppo_cell`, the learners' ceiling) the same way, through SB3 and the safe zip format.
 
 Every chunk of ``eval_every`` env steps starts from the last checkpoint (the first from a fresh model), with the
 RNGs and training envs reseeded from the cell's seed and the chunk's index.  An uninterrupted cell therefore does
@@ -207,6 +208,66 @@ def train_learner_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) 
     def save(learner, path: Path) -> None:
         learner.save(path)
         save_replay_buffer(learner, path.parent)
+
+    return _train_in_chunks(cell, workdir, eval_every, n_eval, n_envs, open_learner, learn, save)
+
+
+def _whole_budget_progress(model, budget: int):
+    """``model._update_current_progress_remaining`` counted over the whole cell budget.  SB3 computes a
+    schedule's progress from each ``learn`` call's own total (``1 - t / T_chunk``), so a cell trained chunk by
+    chunk would restart a linear schedule (RL-Zoo's ``lin_<x>``) at every chunk; one unbroken
+    ``learn(budget)`` computes ``1 - t / budget``, and so does this."""
+
+    def update(num_timesteps: int, _chunk_total: int) -> None:
+        type(model)._update_current_progress_remaining(model, num_timesteps, budget)
+
+    return update
+
+
+def train_ppo_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int, policy: str, kwargs: Dict[str, Any],
+                   n_envs: int, normalize: Optional[Dict[str, Any]]) -> List[Dict[str, Any]]:
+    """Plain SB3 PPO on the task's own reward (no imitation: the learner's ceiling), trained, evaluated,
+    checkpointed and resumed in chunks as every learner cell is (:func:`_train_in_chunks`).
+
+    Checkpoints are SB3 zips with their plain-JSON description (``safe_zip.save_model``), reopened with
+    ``safe_zip.load_model`` (unpickling nothing) on a fresh VecEnv whose VecNormalize statistics, reward
+    statistics included, are restored from the checkpoint.  Evaluation is :func:`_evaluation_row`'s: the true
+    reward of a fresh env, observations normalized by the training statistics (frozen), so a VecNormalize with
+    ``norm_reward`` changes what PPO is trained on, never what is reported.
+
+    :param policy: PPO's policy (``"MlpPolicy"``).
+    :param kwargs: PPO's keyword arguments as RL-Zoo hands them (schedules already built, ``policy_kwargs`` a
+        dict).
+    :param n_envs: envs of the training VecEnv.
+    :param normalize: VecNormalize kwargs, or None for none.
+    """
+    from stable_baselines3 import PPO
+
+    from sb3_slil.common.safe_zip import load_model, save_model
+    from sb3_slil.common.vec_env import make_env
+    from sb3_slil.experts.storage import restore_vecnormalize
+
+    def open_learner(seed: int, latest: Optional[Path], tensorboard: str):
+        venv = make_env(cell.task, n_envs, normalize, seed)
+        if latest is None:
+            learner = PPO(policy, venv, seed=seed, device="cpu", tensorboard_log=tensorboard, **kwargs)
+        else:
+            if normalize is not None:
+                restore_vecnormalize(latest / "vecnormalize.npz", venv)
+            learner = load_model(PPO, latest / "model.zip", env=venv, device="cpu", tensorboard_log=tensorboard)
+        _reseed(learner, seed)
+        return learner
+
+    def learn(learner, steps: int):
+        # an instance attribute for this call only: the checkpoint written after it must not carry it
+        learner._update_current_progress_remaining = _whole_budget_progress(learner, cell.timesteps)
+        try:
+            return learner.learn(steps, reset_num_timesteps=False, tb_log_name=cell.method)
+        finally:
+            del learner._update_current_progress_remaining
+
+    def save(learner, path: Path) -> None:
+        save_model(learner, path)
 
     return _train_in_chunks(cell, workdir, eval_every, n_eval, n_envs, open_learner, learn, save)
 

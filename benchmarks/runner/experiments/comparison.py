@@ -95,8 +95,13 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
               "latest row is most recent); its older ones stay in the table, marked, below it.", "",
               "Methods: `sb3_slil.baselines` (each module's docstring gives its defaults and their sources); "
               "PPO-based ones on `hyperparams/slil.yml`'s PPO settings. Raw rows (learning curves): "
-              "`benchmarks/results/comparison.csv`."]
-    plot_curves(rows, results_dir / "comparison.png", TASKS, METHODS)
+              "`benchmarks/results/comparison.csv`. Black lines in the plot, where `learner_ceiling` has rows for "
+              "the task: PPO on the task's true reward with those settings and with RL-Zoo's tuned ones (its "
+              "section), the most an RL-only method can expect from the learner."]
+    # each task's learner ceiling (PPO on the true reward), where learner_ceiling has rows for it
+    from runner.experiments.learner_ceiling import ceiling_levels
+
+    plot_curves(rows, results_dir / "comparison.png", TASKS, METHODS, levels=ceiling_levels(results_dir))
     write_section("comparison", "Comparison: SLIL and the baselines (baselines issue)", lines,
                   path=results_dir / "RESULTS.md")
 
