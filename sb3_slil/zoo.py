@@ -12,6 +12,10 @@ Which methods RL-Zoo trains, with which file and sampler, is the registry's
   config (:data:`CONFIGS`) rather than a file inside RL-Zoo's own folder, and an env without its own entry in that
   file (any env but the paper's tasks) takes the file's ``default`` entry, saying so in one line, where RL-Zoo
   would refuse it (``python -m rl_zoo3.train --algo slil --env Pendulum-v1 -params demonstrations:"'demos.npz'"``).
+
+The samplers are also the search spaces of ``benchmarks/tune.py``, which tunes every method (GAIL and BC, which
+RL-Zoo cannot train, included) the same way (:data:`METHOD_SAMPLERS`); its docstring says why RL-Zoo's own
+``-optimize`` is not enough for that comparison.
 """
 
 from __future__ import annotations
@@ -32,11 +36,35 @@ ALGORITHMS = {m.name: (m.module, m.learner) for m in METHODS.values() if m.zoo_c
 CONFIGS = {m.name: m.zoo_config_path() for m in METHODS.values() if m.zoo_config is not None}
 
 
-def sample_slil_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
-    """PPO's sampler plus SLIL's own knobs: λ (``lambda_gate``), ``bc_coef`` and ``bc_batch_size``."""
+#: the range of the policy's initial log standard deviation, log σ₀ (RL-Zoo's own, from its SAC sampler and the
+#: commented-out line of its PPO one)
+LOG_STD_INIT_RANGE = (-4.0, 1.0)
+
+
+def sample_learner_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
+    """The PPO learner's knobs that every PPO-based method shares: RL-Zoo's PPO sampler (network size and
+    activation, learning rate, batch size, epochs, rollout length, γ, GAE λ, clipping, entropy and value
+    coefficients, gradient clipping) plus the policy's initial log σ (``log_std_init``), which RL-Zoo's sampler
+    leaves at SB3's 0 although its tuned MuJoCo PPO settings start at −2.  Reward normalization (VecNormalize's
+    ``norm_reward``) is the env's, not the algorithm's: RL-Zoo fixes it from the config before any trial, so it is
+    sampled by ``benchmarks/tune.py`` (:func:`sample_normalize`), not here."""
     from rl_zoo3.hyperparams_opt import sample_ppo_params
 
     params = sample_ppo_params(trial, n_actions, n_envs, additional_args)
+    params["policy_kwargs"]["log_std_init"] = trial.suggest_float("log_std_init", *LOG_STD_INIT_RANGE)
+    return params
+
+
+def sample_normalize(trial) -> Dict[str, Any]:
+    """VecNormalize's settings: observations always normalized (as every sb3_slil config has them), the reward
+    normalized or not (``norm_reward``, as RL-Zoo's tuned MuJoCo PPO settings do it)."""
+    return {"norm_obs": True, "norm_reward": trial.suggest_categorical("norm_reward", [False, True])}
+
+
+def sample_slil_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
+    """The learner's knobs (:func:`sample_learner_params`) plus SLIL's own: λ (``lambda_gate``), ``bc_coef`` and
+    ``bc_batch_size``."""
+    params = sample_learner_params(trial, n_actions, n_envs, additional_args)
     params["lambda_gate"] = trial.suggest_categorical("lambda_gate", [1, 2, 3, 5])
     params["bc_coef"] = trial.suggest_float("bc_coef", 0.1, 10.0, log=True)
     params["bc_batch_size"] = trial.suggest_categorical("bc_batch_size", [32, 64, 128, 256])
@@ -44,10 +72,8 @@ def sample_slil_params(trial, n_actions: int, n_envs: int, additional_args: dict
 
 
 def sample_dril_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
-    """PPO's sampler plus DRIL's own knobs: the clipping quantile and ``bc_coef``."""
-    from rl_zoo3.hyperparams_opt import sample_ppo_params
-
-    params = sample_ppo_params(trial, n_actions, n_envs, additional_args)
+    """The learner's knobs plus DRIL's own: the clipping quantile and ``bc_coef``."""
+    params = sample_learner_params(trial, n_actions, n_envs, additional_args)
     params["quantile"] = trial.suggest_categorical("quantile", [0.9, 0.95, 0.98, 0.99])
     params["bc_coef"] = trial.suggest_float("bc_coef", 0.1, 10.0, log=True)
     return params
@@ -61,16 +87,14 @@ def sample_kde_params(trial, n_actions: int, n_envs: int, additional_args: dict)
 
 
 def sample_pwil_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
-    """PPO's sampler plus PWIL's β (α only scales the reward)."""
-    from rl_zoo3.hyperparams_opt import sample_ppo_params
-
-    params = sample_ppo_params(trial, n_actions, n_envs, additional_args)
+    """The learner's knobs plus PWIL's β (α only scales the reward)."""
+    params = sample_learner_params(trial, n_actions, n_envs, additional_args)
     params["beta"] = trial.suggest_categorical("beta", [1.0, 2.5, 5.0, 10.0])
     return params
 
 
 def sample_pwil_sac_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
-    """SAC's sampler plus PWIL's β."""
+    """SAC's sampler (log σ₀ among its knobs) plus PWIL's β."""
     from rl_zoo3.hyperparams_opt import sample_sac_params
 
     params = sample_sac_params(trial, n_actions, n_envs, additional_args)
@@ -78,8 +102,49 @@ def sample_pwil_sac_params(trial, n_actions: int, n_envs: int, additional_args: 
     return params
 
 
-#: RL-Zoo algo name -> its ``-optimize`` sampler (the registry names each method's)
-SAMPLERS = {m.name: globals()[m.zoo_sampler] for m in METHODS.values() if m.zoo_sampler is not None}
+def sample_gail_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
+    """The generator's knobs (:func:`sample_learner_params`) plus the discriminator's: its batch of expert (and as
+    many generator) transitions, its updates a round, its Adam learning rate, and the generator env steps a round
+    between them.  Rounds are sampled explicitly rather than left at one rollout: the PPO sampler's rollouts go
+    down to 8 steps, and 8 discriminator updates every 8 env steps would cost more than the generator does.
+
+    Not RL-Zoo's (``GAILLearner`` is no SB3 algorithm): ``benchmarks/tune.py`` uses it."""
+    params = sample_learner_params(trial, n_actions, n_envs, additional_args)
+    params["demo_batch_size"] = trial.suggest_categorical("demo_batch_size", [128, 256, 512, 1024, 2048])
+    params["n_disc_updates_per_round"] = trial.suggest_categorical("n_disc_updates_per_round", [1, 2, 4, 8, 16])
+    params["disc_lr"] = trial.suggest_float("disc_lr", 1e-5, 1e-2, log=True)
+    params["gen_train_timesteps"] = trial.suggest_categorical("gen_train_timesteps", [2048, 4096, 8192, 16384])
+    return params
+
+
+def sample_bc_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
+    """BC's knobs: the learner's that apply to a policy trained on expert pairs alone (network size and activation
+    with the PPO sampler's choices, log σ₀, learning rate, batch size, epochs); BC steps no env, so rollouts,
+    discounting and reward normalization do not exist for it.
+
+    Not RL-Zoo's (BC is no SB3 algorithm): ``benchmarks/tune.py`` uses it."""
+    from torch import nn
+
+    net_arch = {"tiny": dict(pi=[64], vf=[64]), "small": dict(pi=[64, 64], vf=[64, 64]),
+                "medium": dict(pi=[256, 256], vf=[256, 256])}[trial.suggest_categorical(
+                    "net_arch", ["tiny", "small", "medium"])]
+    activation_fn = {"tanh": nn.Tanh, "relu": nn.ReLU}[
+        trial.suggest_categorical("activation_fn", ["tanh", "relu"])]
+    return {
+        "n_epochs": trial.suggest_categorical("n_epochs", [10, 25, 50, 100, 200]),
+        "batch_size": trial.suggest_categorical("batch_size", [32, 64, 128, 256, 512]),
+        "learning_rate": trial.suggest_float("learning_rate", 1e-5, 1e-2, log=True),
+        "policy_kwargs": dict(net_arch=net_arch, activation_fn=activation_fn,
+                              log_std_init=trial.suggest_float("log_std_init", *LOG_STD_INIT_RANGE)),
+    }
+
+
+#: method -> the sampler of its hyperparameters (the registry names each method's): ``benchmarks/tune.py`` tunes
+#: every method with these
+METHOD_SAMPLERS = {m.name: globals()[m.zoo_sampler] for m in METHODS.values() if m.zoo_sampler is not None}
+
+#: RL-Zoo algo name -> its ``-optimize`` sampler: those of the methods RL-Zoo trains
+SAMPLERS = {name: sampler for name, sampler in METHOD_SAMPLERS.items() if name in ALGORITHMS}
 
 
 def _patch_experiment_manager(module: ModuleType) -> None:

@@ -94,10 +94,11 @@ def test_slil_sampler_adds_its_own_hyperparameters():
     trial = optuna.trial.FixedTrial({"batch_size": 64, "n_steps": 256, "gamma": 0.99, "learning_rate": 1e-3,
                                      "ent_coef": 1e-3, "clip_range": 0.2, "n_epochs": 5, "gae_lambda": 0.95,
                                      "max_grad_norm": 0.5, "vf_coef": 0.5, "net_arch": "small",
-                                     "activation_fn": "tanh", "lambda_gate": 3, "bc_coef": 2.0,
-                                     "bc_batch_size": 128})
+                                     "activation_fn": "tanh", "log_std_init": -1.5, "lambda_gate": 3,
+                                     "bc_coef": 2.0, "bc_batch_size": 128})
     params = HYPERPARAMS_SAMPLER["slil"](trial, 1, 1, {})
     assert params["lambda_gate"] == 3 and params["bc_coef"] == 2.0 and params["bc_batch_size"] == 128
+    assert params["policy_kwargs"]["log_std_init"] == -1.5  # log σ₀, which RL-Zoo's PPO sampler leaves out
     assert set(params) - set(inspect.signature(SLIL.__init__).parameters) - set(
         inspect.signature(PPO.__init__).parameters) == set()
     assert np.isfinite(params["learning_rate"])

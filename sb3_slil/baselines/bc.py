@@ -32,6 +32,7 @@ from sb3_slil.baselines.common import (
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.common.learner_zip import save_learner
+from sb3_slil.common.zoo_config import parse_policy_kwargs
 from sb3_slil.slil.policies import MixtureMlpPolicy
 
 #: the policies BC trains, by the name its zip records (SLIL's names for them)
@@ -79,8 +80,9 @@ class BCLearner:
     :param batch_size: expert pairs per gradient step.
     :param learning_rate: Adam's learning rate (``imitation``'s default, 1e-3).
     :param train_fraction: share of the pairs trained on; the rest validate (the paper's 0.7).
-    :param policy_kwargs: the policy network's arguments; default SLIL's default network (SB3's
-        ``ActorCriticPolicy`` defaults, which ``slil.yml`` leaves unchanged).
+    :param policy_kwargs: the policy network's arguments, a dict or RL-Zoo's string form
+        (``"dict(net_arch=[64], activation_fn=nn.ReLU)"``, read without ``eval``); default SLIL's default network
+        (SB3's ``ActorCriticPolicy`` defaults, which ``slil.yml`` leaves unchanged).
     :param policy: the policy class or its name: ``"MlpPolicy"`` (SB3's ``ActorCriticPolicy``, one Gaussian) or
         ``"MixtureMlpPolicy"`` (:class:`~sb3_slil.slil.mixture.MixtureMlpPolicy`, a mixture of Gaussians, e.g.
         with ``policy_kwargs=dict(n_components=4)``); its zip records the name.
@@ -109,6 +111,8 @@ class BCLearner:
             raise SLILInputError(f"train_fraction must be a number strictly between 0 and 1, got "
                                  f"{train_fraction!r}")
         self.train_fraction = float(train_fraction)
+        if isinstance(policy_kwargs, str):  # as RL-Zoo files write it, and a hyperparameters entry hands it on
+            policy_kwargs = parse_policy_kwargs(policy_kwargs, "policy_kwargs")
         self.policy_kwargs = dict(policy_kwargs or {})
         self.policy_name = _policy_name(policy)
         self.n_demonstrations, self.allow_other_env = n_demonstrations, bool(allow_other_env)

@@ -2,9 +2,9 @@
 registration (:mod:`sb3_slil.zoo`), the benchmark runner and the comparison — reads a method from here.
 
 A method's row says where its learner is built and loaded, how the VecEnv it trains on is set up, whether and
-how RL-Zoo trains it (``--algo NAME``: its hyperparameters file and ``-optimize`` sampler), what one of its env
-steps costs the runner's ``--dry-run`` estimate, and which save format its zips use.  Adding a method is one row
-here plus its module.
+how RL-Zoo trains it (``--algo NAME``: its hyperparameters file and ``-optimize`` sampler), which sampler tunes it
+(``benchmarks/tune.py``), what one of its env steps costs the runner's ``--dry-run`` estimate, and which save
+format its zips use.  Adding a method is one row here plus its module.
 """
 
 from __future__ import annotations
@@ -31,7 +31,9 @@ class Method:
         VecEnv ``make_learner(name, env_id)`` builds; None for a method that steps no env (BC).
     :param zoo_config: its RL-Zoo hyperparameters file (under :data:`HYPERPARAMS_DIR`), or None when RL-Zoo
         cannot train it (a learner that is no SB3 algorithm).
-    :param zoo_sampler: the function of :mod:`sb3_slil.zoo` that samples its hyperparameters for ``-optimize``.
+    :param zoo_sampler: the function of :mod:`sb3_slil.zoo` that samples its hyperparameters (RL-Zoo's signature
+        ``f(trial, n_actions, n_envs, additional_args)``): RL-Zoo's ``-optimize`` uses it for a method RL-Zoo
+        trains, ``benchmarks/tune.py`` for every method that has one.
     :param cost: CPU time of one of its env steps in a runner cell, relative to PPO's (``--dry-run``'s estimate:
         1 / the rates of ``benchmarks/bench_speed.py`` on Walker2d-v4; SAC's PWIL from its pwil_check cells).
     :param save_format: ``"sb3"`` (SB3's zip plus the plain-JSON description of
@@ -69,8 +71,10 @@ METHODS: Dict[str, Method] = {m.name: m for m in [
     # the KDE-density SLIL reads slil.yml too: it takes every SLIL argument, and one file keeps it on SLIL's
     Method("slil", "sb3_slil.slil.builder", "SLIL", zoo_config="slil.yml", zoo_sampler="sample_slil_params",
            cost=1.1),
-    Method("bc", "sb3_slil.baselines.bc", "BCLearner", env_settings=None, cost=0.0, save_format="learner"),
-    Method("gail", "sb3_slil.baselines.gail", "GAILLearner", cost=1.7, save_format="learner"),
+    Method("bc", "sb3_slil.baselines.bc", "BCLearner", env_settings=None, zoo_sampler="sample_bc_params", cost=0.0,
+           save_format="learner"),
+    Method("gail", "sb3_slil.baselines.gail", "GAILLearner", zoo_sampler="sample_gail_params", cost=1.7,
+           save_format="learner"),
     Method("dril", "sb3_slil.baselines.dril", "DRIL", zoo_config="dril.yml", zoo_sampler="sample_dril_params",
            cost=2.0),
     Method("pwil_ppo", "sb3_slil.baselines.pwil", "PWILPPO", builder="build_ppo", zoo_config="pwil_ppo.yml",

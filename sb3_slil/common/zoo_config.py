@@ -202,3 +202,106 @@ def ppo_settings(env_id: Optional[str], hyperparams: Dict[str, Any],
     if normalize is not None and "gamma" in kwargs:
         normalize = {**normalize, "gamma": kwargs["gamma"]}  # as RL-Zoo: VecNormalize discounts like the algorithm
     return kwargs, n_envs, normalize
+
+
+# ----------------------------------------------- named entries: a method's tuned settings beside its defaults
+def format_policy_kwargs(kwargs: Dict[str, Any]) -> str:
+    """The string form RL-Zoo files give ``policy_kwargs`` (``"dict(net_arch=[64], activation_fn=nn.ReLU)"``),
+    which :func:`parse_policy_kwargs` reads back to ``kwargs``: torch.nn classes are written ``nn.<Name>``, and
+    the rest must be literals (numbers, strings, bools, None, lists, tuples, dicts)."""
+
+    def literal(value: Any) -> str:
+        if isinstance(value, type):
+            import torch.nn
+
+            if getattr(torch.nn, value.__name__, None) is value:
+                return f"nn.{value.__name__}"
+            raise SLILInputError(f"policy_kwargs: {value!r} is not a torch.nn class")
+        if isinstance(value, dict):
+            return "{" + ", ".join(f"{literal(k)}: {literal(v)}" for k, v in value.items()) + "}"
+        if isinstance(value, (list, tuple)):
+            items = ", ".join(literal(v) for v in value)
+            return f"[{items}]" if isinstance(value, list) else f"({items}{',' if len(value) == 1 else ''})"
+        if value is None or isinstance(value, (bool, int, float, str)):
+            return repr(value)
+        raise SLILInputError(f"policy_kwargs: {value!r} ({type(value).__name__}) has no literal form")
+
+    if not isinstance(kwargs, dict):
+        raise SLILInputError(f"policy_kwargs must be a dict, got {type(kwargs).__name__}")
+    return "dict(" + ", ".join(f"{key}={literal(value)}" for key, value in kwargs.items()) + ")"
+
+
+def hyperparams_file(method: str) -> Path:
+    """``sb3_slil/data/hyperparams/<method>.yml``: where a method's named entries (``Walker2d-v4-tuned``) live, in
+    RL-Zoo's format.  For slil, dril, pwil_ppo and pwil it is the file RL-Zoo's ``--algo`` reads too; kde (whose
+    RL-Zoo config is slil.yml), gail and bc have one for their named entries only."""
+    return DATA_DIR / "hyperparams" / f"{method}.yml"
+
+
+def entry_hyperparams(method: str, key: str, path: Optional[Path] = None) -> Dict[str, Any]:
+    """The keyword arguments of entry ``key`` (e.g. ``Walker2d-v4-tuned``) of ``method``'s hyperparameters file,
+    for ``make_learner(method, env, **them)``: JSON data as the file holds them (``policy_kwargs`` and
+    ``normalize`` in RL-Zoo's string form, which every builder reads without ``eval``), so they can also be a
+    runner cell's overrides; RL-Zoo's budget ``n_timesteps`` is left out (the caller sets the budget).
+
+    :param path: another file; default :func:`hyperparams_file`.
+    :raises SLILInputError: no such file or entry (naming both).
+    """
+    path = Path(path) if path is not None else hyperparams_file(method)
+    if not path.is_file():
+        raise SLILInputError(f"{path}: no hyperparameters file for {method!r}")
+    with open(path) as handle:
+        config = yaml.safe_load(handle)
+    if not isinstance(config, dict) or not isinstance(config.get(key), dict):
+        raise SLILInputError(f"{path}: no entry {key!r}")
+    entry = {k: v for k, v in config[key].items() if k != "n_timesteps"}
+    if isinstance(entry.get("policy_kwargs"), str):  # fail here, on the file, rather than in a builder later
+        parse_policy_kwargs(entry["policy_kwargs"], f"{path}:{key}")
+    if "normalize" in entry:
+        vecnormalize_kwargs(entry["normalize"], f"{path}:{key}")
+    return entry
+
+
+def _block_markers(key: str) -> Tuple[str, str]:
+    return f"# >>> {key}: ", f"# <<< {key}"
+
+
+def write_entry(path: Path, key: str, entry: Dict[str, Any], comment: Tuple[str, ...] = (),
+                header: str = "", replace: bool = False, by: str = "a program") -> None:
+    """Add entry ``key`` to the RL-Zoo file ``path`` (atomically), keeping every other entry, anchor and comment
+    as it is: the entry goes at the end between two marker comments, with ``comment`` lines above it, so that a
+    later call with ``replace=True`` rewrites exactly that block.
+
+    :param entry: the entry's keys, JSON data (``policy_kwargs`` and ``normalize`` in RL-Zoo's string form).
+    :param header: the text a new file starts with (comment lines), when ``path`` does not exist.
+    :param by: what wrote it, named in the block's first line (which says to rewrite it the same way).
+    :raises SLILInputError: ``key`` is there already (without ``replace``, or not written by this function).
+    """
+    from sb3_slil.common.atomic import write_text_atomic
+
+    path = Path(path)
+    text = path.read_text() if path.is_file() else header
+    config = yaml.safe_load(text) if text.strip() else {}
+    if config is None:
+        config = {}
+    if not isinstance(config, dict):
+        raise SLILInputError(f"{path}: not an RL-Zoo hyperparameter file (no mapping of env ids)")
+    begin, end = _block_markers(key)
+    if key in config:
+        lines = text.splitlines(keepends=True)
+        starts = [i for i, line in enumerate(lines) if line.startswith(begin)]
+        stops = [i for i, line in enumerate(lines) if line.rstrip("\n") == end]
+        if not replace:
+            raise SLILInputError(f"{path}: has an entry {key!r} already (replace it explicitly)")
+        if len(starts) != 1 or len(stops) != 1 or stops[0] < starts[0]:
+            raise SLILInputError(f"{path}: entry {key!r} was not written by write_entry; change it by hand")
+        first = starts[0] - 1 if starts[0] > 0 and not lines[starts[0] - 1].strip() else starts[0]
+        text = "".join(lines[:first] + lines[stops[0] + 1:])
+    body = yaml.safe_dump({key: dict(entry)}, sort_keys=True, default_flow_style=False, width=float("inf"))
+    block = [f"{begin}written by {by}; rewrite it the same way, not by hand"]
+    block += [f"# {line}" if line else "#" for line in comment]
+    text = text.rstrip("\n") + "\n\n" + "\n".join(block) + "\n" + body + end + "\n"
+    written = yaml.safe_load(text)
+    if not isinstance(written, dict) or written.get(key) != dict(entry):
+        raise SLILInputError(f"{path}: entry {key!r} does not read back as written")
+    write_text_atomic(path, text.lstrip("\n"))

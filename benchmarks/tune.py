@@ -1,0 +1,598 @@
+"""Tune every imitation method the same way: one Optuna study per method and task, in a sqlite file kept in the
+repository, each trial trained by the runner's own cell code and scored by its scaled return on env seeds that no
+training used, with the task's true reward.
+
+    python benchmarks/tune.py run --method METHOD [--task Walker2d-v4] [--n-demonstrations 4]
+                              [--n-trials N] [--max-total-trials N] [--timesteps 200000] [--eval-every 50000]
+                              [--eval-episodes 10] [--n-startup-trials 10] [--sampler-seed S]
+                              [--study NAME] [--storage URL]
+    python benchmarks/tune.py show --method METHOD [...]
+    python benchmarks/tune.py write --method METHOD [--entry Walker2d-v4-tuned] [--force] [...]
+
+METHOD is one of slil, kde, dril, pwil_ppo, gail, bc (:data:`METHODS`).  The study is
+``benchmarks/results/studies/<method>-<task>-n<demonstrations>.db`` (``--study`` renames it, ``--storage`` takes
+any Optuna RDB URL); several processes may add trials to one study at once, and a rerun goes on with it.
+
+A trial.  The method's sampler (:data:`sb3_slil.zoo.METHOD_SAMPLERS`: its own knobs and the learner's — network
+size and activation, log σ₀, learning rate, batch size, epochs — plus VecNormalize's ``norm_reward`` where the
+method's reward passes through it) draws the hyperparameters; the trial is then a runner cell
+(:func:`runner.train.train_learner_cell`, what the comparison trains too: ``make_learner`` over the task's
+``slil.yml`` settings, ``--n-demonstrations`` demonstrations, ``--timesteps`` env steps in chunks of
+``--eval-every``).  After each chunk the learner is scored by ``evaluate_learner``: ``--eval-episodes``
+deterministic episodes on the env seeds :func:`runner.seeds.evaluation_env_seeds` gives the trial's cell seed
+(``FIRST_SEED + trial number``; those blocks are above every training env seed of every cell, and no experiment
+uses these cell seeds), with the task's own reward, as a scaled return (expert 1, uniform random 0).  The last
+evaluation is the trial's value.  Each evaluation is reported to Optuna's ``MedianPruner``, which stops a trial
+below the median of the trials before it at the same evaluation (RL-Zoo's settings: after
+``--n-startup-trials`` trials, and from evaluation ``n_evaluations // 3`` on); the sampler is TPE
+(multivariate, as RL-Zoo's), random for the first ``--n-startup-trials`` trials.  A trial whose training raises
+``ValueError`` or ``AssertionError`` (NaNs from a wild learning rate, a setting its learner refuses) is pruned,
+as RL-Zoo does, with the error kept as a trial attribute.  BC steps no env: its trial is one fit and one
+evaluation.
+
+A killed trial.  The study's trials send a heartbeat; a trial whose process died (no heartbeat for
+:data:`GRACE_PERIOD` seconds) is marked failed by the next process that opens the study or starts a trial, and a
+stopped run (Ctrl-C, SIGTERM) marks its trial failed at once.  Failed trials do not count towards
+``--max-total-trials`` and the sampler ignores them, so a killed trial costs its compute and nothing else; its
+cell folder under ``$SB3_SLIL_CACHE/tuning`` is left behind.  A study remembers the protocol it was made with
+(task, demonstrations, env steps, evaluations) and refuses to go on under another, so that every trial of it had
+the same budget.
+
+Writing the winner.  ``write`` puts the best complete trial's hyperparameters, over the base settings it trained
+on (the task's ``slil.yml`` entry, without SLIL's own keys for a method that drops them), into
+``sb3_slil/data/hyperparams/<method>.yml`` as the named entry ``<task>-tuned`` (``--entry``), beside the task's
+own entry, which stays as it was; ``make_learner(method, env, **entry_hyperparams(method, "Walker2d-v4-tuned"))``
+(:func:`sb3_slil.common.zoo_config.entry_hyperparams`) builds that learner, and the same dict is a runner cell's
+overrides.  A file the method has no RL-Zoo config in (kde, gail, bc) is created for its named entries.
+
+Why not RL-Zoo's own optimizer (``python -m rl_zoo3.train --algo METHOD --env Walker2d-v4 -optimize
+--storage ... --study-name ...``; RL-Zoo 2.3's ``ExperimentManager.objective`` and
+``hyperparameters_optimization``, ``callbacks.TrialEvalCallback``).  Hooks in :mod:`sb3_slil.zoo` would have to
+replace ``objective`` whole, because:
+
+- its score is ``TrialEvalCallback``'s ``EvalCallback`` mean of raw returns on an eval env that ``create_envs``
+  builds with ``make_vec_env(seed=self.seed)``, the seed of the training env, whose first env it therefore
+  replays episode for episode: the episodes are not unseen, and the value is no scaled return (comparable across
+  methods and with RESULTS.md only after rescaling);
+- VecNormalize's settings are read once from the config (``_preprocess_normalization``) before any trial, so a
+  sampler cannot choose ``norm_reward``: a ``normalize`` key it returns goes to the algorithm's constructor;
+  log σ₀ is possible there (``policy_kwargs``), and :func:`sb3_slil.zoo.sample_learner_params` samples it;
+- the model is ``ALGOS[algo](env=..., **kwargs)`` trained by ``model.learn(callback=TrialEvalCallback)``: an SB3
+  ``BaseAlgorithm``, which GAIL (``imitation``'s trainer around a PPO generator) and BC are not, so two of the
+  methods could not be tuned at all;
+- it hands Optuna the storage URL as a string, so trials send no heartbeat: a killed trial stays RUNNING for
+  ever, and ``--max-total-trials`` counts RUNNING trials, so each kill would use up budget;
+- trials are unseeded (``seed=None``) and train on ``n_demonstrations`` only through ``-params``.
+
+So this driver reuses what RL-Zoo's optimizer is made of — its PPO sampler (inside every method's sampler), its
+TPE sampler and median-pruner settings, its ``--n-trials`` / ``--max-total-trials`` semantics — around the
+runner's training and evaluation, which every method shares.  SAC's PWIL (``pwil``) is left out of this first
+pass: one 200k-step trial is about 1.5 CPU-hours here (8 times a PPO env step, the registry's ``cost``), and
+its SAC learner has none of the PPO knobs the others are tuned on (rollouts, epochs), so its study would be
+neither cheap nor the same search.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import shutil
+import signal
+import sys
+import time
+import warnings
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional
+
+from runner.cells import Cell
+from runner.seeds import BLOCK, MAX_SEED, evaluation_env_seeds, training_env_seeds
+
+BENCHMARKS = Path(__file__).resolve().parent
+REPOSITORY = BENCHMARKS.parent
+STUDIES = BENCHMARKS / "results" / "studies"
+
+#: the methods tuned here, each with its sampler in sb3_slil.zoo (SAC's PWIL left out: see the docstring)
+METHODS = ("slil", "kde", "dril", "pwil_ppo", "gail", "bc")
+#: the experiment name of a trial's cell (the cell folder's name only; trials write no result rows)
+EXPERIMENT = "tuning"
+#: trial n trains as cell seed FIRST_SEED + n: no experiment uses these seeds, so a trial never evaluates on the
+#: episodes that a comparison cell (seeds 0-2) is scored on
+FIRST_SEED = 500
+#: seconds between a running trial's heartbeats, and without one after which a trial counts as dead
+HEARTBEAT_INTERVAL, GRACE_PERIOD = 60, 300
+#: what a study's value is, kept in the study so that a study made otherwise (RL-Zoo's -optimize) is refused
+OBJECTIVE = "scaled return, deterministic, true reward, unseen env seeds (benchmarks/tune.py)"
+
+
+class TuningError(Exception):
+    """Bad input or a study that does not fit the command (one line for the CLI)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Protocol:
+    """What every trial of a study is: the method, the task, the demonstrations, the budget and the evaluations."""
+
+    method: str
+    task: str = "Walker2d-v4"
+    n_demonstrations: Optional[int] = 4
+    timesteps: int = 200_000
+    eval_every: int = 50_000
+    eval_episodes: int = 10
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            why = " (SAC's PWIL is left out of the first pass: see benchmarks/tune.py)" if self.method == "pwil" \
+                else ""
+            raise TuningError(f"method {self.method!r} is not tuned here{why}; tuned: {', '.join(METHODS)}")
+        for name in ("timesteps", "eval_every", "eval_episodes"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise TuningError(f"{name} must be a positive whole number, got {value!r}")
+        if self.eval_episodes > BLOCK:
+            raise TuningError(f"eval_episodes must be at most {BLOCK} (a cell's block of evaluation env seeds)")
+        from sb3_slil.tasks import TASKS
+
+        if self.task not in TASKS:  # only a paper task has the expert and random returns a scaled return needs
+            raise TuningError(f"task {self.task!r} is none of the paper's tasks: {', '.join(TASKS)}")
+
+    @property
+    def evaluations(self) -> List[int]:
+        """The env steps a trial is evaluated at (a chunk of the runner each), the last one its budget."""
+        if self.method == "bc":
+            return [0]
+        points = list(range(self.eval_every, self.timesteps, self.eval_every))
+        return points + [self.timesteps]
+
+    def default_study(self) -> str:
+        from sb3_slil.common.paths import slug
+
+        demos = "all" if self.n_demonstrations is None else self.n_demonstrations
+        return f"{self.method}-{slug(self.task)}-n{demos}"
+
+    def attrs(self) -> Dict[str, Any]:
+        return {**dataclasses.asdict(self), "objective": OBJECTIVE}
+
+
+def default_storage(study: str) -> str:
+    return f"sqlite:///{STUDIES / f'{study}.db'}"
+
+
+# ------------------------------------------------------------------------------------------------ sampling
+@lru_cache(maxsize=None)
+def _n_actions(task: str) -> int:
+    import gymnasium as gym
+    import numpy as np
+
+    env = gym.make(task)
+    try:
+        space = env.action_space
+        return int(np.prod(space.shape)) if space.shape else int(space.n)
+    finally:
+        env.close()
+
+
+def normalizes_reward(method: str) -> bool:
+    """Whether VecNormalize's ``norm_reward`` reaches ``method``'s reward: not for BC (no env) nor for the SLIL
+    family, which scores its reward after the rollout and switches reward normalization off (the VecNormalize
+    would see the env's reward, not the density reward)."""
+    from sb3_slil import SLIL
+    from sb3_slil.baselines import get_method
+
+    row = get_method(method)
+    return row.env_settings is not None and not issubclass(row.learner_class(), SLIL)
+
+
+def to_json(hyperparams: Dict[str, Any]) -> Dict[str, Any]:
+    """Sampled hyperparameters as JSON data (a cell's overrides, a trial attribute, a YAML entry):
+    ``policy_kwargs`` in RL-Zoo's string form, which every builder reads without ``eval``."""
+    from sb3_slil.common.zoo_config import format_policy_kwargs
+
+    data = dict(hyperparams)
+    if isinstance(data.get("policy_kwargs"), dict):
+        data["policy_kwargs"] = format_policy_kwargs(data["policy_kwargs"])
+    try:
+        return json.loads(json.dumps(data, allow_nan=False))
+    except (TypeError, ValueError) as exc:
+        raise TuningError(f"sampled hyperparameters are not JSON data: {exc}") from None
+
+
+def sample_hyperparams(trial, method: str, task: str) -> Dict[str, Any]:
+    """One trial's hyperparameters for ``method`` on ``task``, as JSON data: the method's sampler in
+    :data:`sb3_slil.zoo.METHOD_SAMPLERS` (RL-Zoo's signature, with the VecEnv's ``n_envs`` that
+    ``make_learner`` builds), plus ``normalize`` (:func:`sb3_slil.zoo.sample_normalize`) where the reward passes
+    through VecNormalize."""
+    from sb3_slil.baselines import env_settings
+    from sb3_slil.zoo import METHOD_SAMPLERS, sample_normalize
+
+    n_envs, _ = env_settings(method, task)
+    params = METHOD_SAMPLERS[method](trial, _n_actions(task), n_envs, {})
+    if normalizes_reward(method):
+        params["normalize"] = sample_normalize(trial)
+    return to_json(params)
+
+
+# ----------------------------------------------------------------------------------------------- objective
+def trial_seed(number: int) -> int:
+    seed = FIRST_SEED + int(number)
+    if seed >= MAX_SEED:
+        raise TuningError(f"trial {number}: cell seeds stop at {MAX_SEED - 1}; start another study")
+    return seed
+
+
+def _progress(message: str) -> None:
+    print(f"tune.py: {message}", flush=True)
+
+
+def objective(trial, protocol: Protocol, workdir_root: Path, keep: bool = False,
+              sample: Optional[Callable[..., Dict[str, Any]]] = None) -> float:
+    """Train and score one trial (the module docstring says how); its value is the last evaluation's scaled
+    return.  Records as trial attributes: ``hyperparams`` (what ``make_learner`` got, JSON), ``seed`` (the cell
+    seed), ``eval_env_seeds`` (first, last), ``train_env_seeds`` (every training env's seed), ``curve`` ((env
+    steps, scaled return) per evaluation), ``mean_return``, ``train_s`` (the trial's seconds), ``learn_s``
+    (the runner's training seconds) and, for a pruned error, ``error``.
+
+    :param workdir_root: the trial's cell folder goes beneath it (deleted afterwards unless ``keep``).
+    :param sample: ``sample(trial, method, task)`` -> hyperparameters; default :func:`sample_hyperparams`
+        (tests shrink the learner through it).
+    """
+    import optuna
+
+    hyperparams = (sample or sample_hyperparams)(trial, protocol.method, protocol.task)
+    seed = trial_seed(trial.number)
+    eval_seeds = evaluation_env_seeds(seed, protocol.eval_episodes)
+    trial.set_user_attr("hyperparams", hyperparams)
+    trial.set_user_attr("seed", seed)
+    trial.set_user_attr("eval_env_seeds", [eval_seeds[0], eval_seeds[-1]])
+    start = time.perf_counter()
+    workdir = Path(workdir_root) / f"trial-{trial.number}"
+    try:
+        if protocol.method == "bc":
+            return _bc_trial(trial, protocol, hyperparams, seed, eval_seeds)
+        return _trained_trial(trial, protocol, hyperparams, seed, workdir, start)
+    except optuna.TrialPruned:
+        raise
+    except (AssertionError, ValueError) as exc:
+        # RL-Zoo's rule (ExperimentManager.objective): a sampled setting that blows up (NaN actions from a wild
+        # learning rate) or that the learner refuses is pruned, not a failure that stops the study
+        message = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:300]
+        trial.set_user_attr("error", f"{type(exc).__name__}: {message}")
+        _progress(f"trial {trial.number} pruned by an error: {type(exc).__name__}: {message}")
+        raise optuna.TrialPruned(message) from exc
+    finally:
+        trial.set_user_attr("train_s", round(time.perf_counter() - start, 1))
+        if not keep:
+            shutil.rmtree(workdir, ignore_errors=True)
+
+
+def _bc_trial(trial, protocol: Protocol, hyperparams, seed: int, eval_seeds: List[int]) -> float:
+    from sb3_slil.baselines import make_learner
+    from sb3_slil.experts.evaluation import evaluate_learner
+
+    learner = make_learner("bc", protocol.task, n_demonstrations=protocol.n_demonstrations, seed=seed,
+                           device="cpu", **hyperparams).learn(0)
+    result = evaluate_learner(learner, protocol.task, protocol.eval_episodes, eval_seeds[0],
+                              learner.get_vec_normalize_env())
+    value = float(result["scaled_return"])
+    trial.set_user_attr("train_env_seeds", [])
+    trial.set_user_attr("curve", [[0, value]])
+    trial.set_user_attr("mean_return", result["mean_return"])
+    _progress(f"trial {trial.number}: BC, {hyperparams.get('n_epochs')} epochs: scaled return {value:.3f} "
+              f"(return {result['mean_return']:.1f}, length {result['mean_length']:.0f})")
+    return value
+
+
+def _trained_trial(trial, protocol: Protocol, hyperparams, seed: int, workdir: Path, start: float) -> float:
+    import optuna
+
+    from runner.train import train_learner_cell
+    from sb3_slil.baselines import env_settings
+
+    n_envs, _ = env_settings(protocol.method, protocol.task, **hyperparams)
+    points = protocol.evaluations
+    trial.set_user_attr("train_env_seeds", sorted({s for chunk in range(len(points))
+                                                   for s in training_env_seeds(seed, chunk, n_envs)}))
+    cell = Cell.make(EXPERIMENT, protocol.task, protocol.method, protocol.n_demonstrations, seed, points[0],
+                     hyperparams)
+    value = float("nan")
+    for step, target in enumerate(points, 1):
+        # the runner's chunk loop goes on from the folder's last checkpoint: one more chunk a call, so that
+        # Optuna sees every evaluation as it comes
+        curve = train_learner_cell(dataclasses.replace(cell, timesteps=target), workdir, protocol.eval_every,
+                                   protocol.eval_episodes)
+        row = curve[-1]
+        value = float(row["scaled_return"])
+        trial.set_user_attr("curve", [[r["env_steps"], r["scaled_return"]] for r in curve])
+        trial.set_user_attr("mean_return", row["mean_return"])
+        trial.set_user_attr("learn_s", row["train_s"])  # training alone, without evaluations and reopening
+        trial.report(value, step)
+        _progress(f"trial {trial.number}: {row['env_steps']:,}/{protocol.timesteps:,} env steps: scaled return "
+                  f"{value:.3f} (return {row['mean_return']:.1f}, length {row['mean_length']:.0f}), "
+                  f"{(time.perf_counter() - start) / 60:.1f} min")
+        if trial.should_prune():
+            raise optuna.TrialPruned(f"scaled return {value:.3f} at {row['env_steps']:,} env steps is below the "
+                                     "median of the earlier trials there")
+    return value
+
+
+# ------------------------------------------------------------------------------------------------- studies
+def open_study(protocol: Protocol, study: Optional[str] = None, storage: Optional[str] = None,
+               n_startup_trials: int = 10, sampler_seed: Optional[int] = None, create: bool = True):
+    """The study (made when ``create`` and absent), with RL-Zoo's sampler and pruner settings, heartbeats on,
+    and the trials of dead processes marked failed.
+
+    :raises TuningError: the study does not exist (``create=False``), or was made with another protocol or by
+        another program.
+    """
+    import optuna
+    from optuna.samplers import TPESampler
+
+    study = study or protocol.default_study()
+    storage = storage or default_storage(study)
+    if storage.startswith("sqlite:///"):
+        path = Path(storage[len("sqlite:///"):])
+        if not create and not path.is_file():
+            raise TuningError(f"{path}: no study file (run `python benchmarks/tune.py run` first)")
+        path.parent.mkdir(parents=True, exist_ok=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        rdb = optuna.storages.RDBStorage(storage, engine_kwargs={"connect_args": {"timeout": 60}}
+                                         if storage.startswith("sqlite") else None,
+                                         heartbeat_interval=HEARTBEAT_INTERVAL, grace_period=GRACE_PERIOD)
+        sampler = TPESampler(n_startup_trials=n_startup_trials, seed=sampler_seed, multivariate=True)
+    pruner = optuna.pruners.MedianPruner(n_startup_trials=n_startup_trials,
+                                         n_warmup_steps=len(protocol.evaluations) // 3)
+    if not create and study not in optuna.study.get_all_study_names(rdb):
+        raise TuningError(f"{storage}: no study {study!r}")
+    handle = optuna.create_study(storage=rdb, study_name=study, sampler=sampler, pruner=pruner,
+                                 direction="maximize", load_if_exists=True)
+    made_with = handle.user_attrs.get("protocol")
+    if made_with is None:
+        if handle.trials:
+            raise TuningError(f"study {study!r} in {storage} was not made by benchmarks/tune.py (its values are "
+                              f"not {OBJECTIVE}); name another study")
+        handle.set_user_attr("protocol", protocol.attrs())
+    elif made_with != protocol.attrs():
+        differ = ", ".join(f"{k}={made_with.get(k)!r} there, {v!r} here" for k, v in protocol.attrs().items()
+                           if made_with.get(k) != v)
+        raise TuningError(f"study {study!r} was made with another protocol ({differ}): every trial of a study has "
+                          "the same budget, so name another study")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(handle)
+    return handle
+
+
+def counts(study) -> Dict[str, int]:
+    from optuna.trial import TrialState
+
+    states = [t.state for t in study.get_trials(deepcopy=False)]
+    return {s.name.lower(): states.count(s) for s in (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL,
+                                                      TrialState.RUNNING)}
+
+
+def run(protocol: Protocol, n_trials: Optional[int] = None, max_total_trials: Optional[int] = None,
+        study: Optional[str] = None, storage: Optional[str] = None, n_startup_trials: int = 10,
+        sampler_seed: Optional[int] = None, keep: bool = False,
+        sample: Optional[Callable[..., Dict[str, Any]]] = None):
+    """Add trials to the study: ``n_trials`` in this process, and (with ``max_total_trials``) none once the study
+    holds that many complete, pruned or running ones, as RL-Zoo's ``--n-trials`` and ``--max-total-trials``.
+    Returns the study."""
+    from optuna.study import MaxTrialsCallback
+    from optuna.trial import TrialState
+
+    from sb3_slil.common.paths import cache_dir
+
+    handle = open_study(protocol, study, storage, n_startup_trials, sampler_seed)
+    counted = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
+    callbacks = []
+    if max_total_trials is not None:
+        if len(handle.get_trials(deepcopy=False, states=counted)) >= max_total_trials:
+            _progress(f"study {handle.study_name} has {max_total_trials} trials already: nothing to do")
+            return handle
+        callbacks.append(MaxTrialsCallback(max_total_trials, states=counted))
+
+    def report(study_, frozen) -> None:
+        done = counts(study_)
+        best = ""
+        if done["complete"]:
+            best_trial = study_.best_trial
+            best = f"; best {best_trial.value:.3f} (trial {best_trial.number})"
+        value = "" if frozen.value is None else f" {frozen.value:.3f}"
+        _progress(f"study {study_.study_name}: trial {frozen.number} {frozen.state.name.lower()}{value} after "
+                  f"{frozen.user_attrs.get('train_s', 0) / 60:.1f} min; {done['complete']} complete, "
+                  f"{done['pruned']} pruned, {done['fail']} failed{best}")
+
+    callbacks.append(report)
+    workdir_root = cache_dir() / "tuning" / handle.study_name
+    _progress(f"study {handle.study_name} ({storage or default_storage(handle.study_name)}): "
+              f"{', '.join(f'{v} {k}' for k, v in counts(handle).items())}; each trial {protocol.method} on "
+              f"{protocol.task}, {protocol.n_demonstrations or 'all'} demonstrations, {protocol.timesteps:,} env "
+              f"steps, evaluated at {', '.join(f'{p:,}' for p in protocol.evaluations)}")
+    handle.optimize(lambda trial: objective(trial, protocol, workdir_root, keep, sample),
+                    n_trials=n_trials if n_trials is not None or max_total_trials is not None else 1,
+                    callbacks=callbacks, gc_after_trial=True)
+    return handle
+
+
+# ------------------------------------------------------------------------------------- the winner, written
+def base_entry(method: str, task: str) -> Dict[str, Any]:
+    """The settings a trial of ``method`` trains on before its sampled ones: the task's ``slil.yml`` entry as the
+    file has it (without SLIL's own keys for a method whose builder drops them), or nothing for BC, whose
+    builder reads no file."""
+    import yaml
+
+    from sb3_slil import SLIL
+    from sb3_slil.baselines import get_method
+    from sb3_slil.common.zoo_config import entry_key, slil_hyperparams_file, slil_only_keys
+
+    if get_method(method).env_settings is None:
+        return {}
+    path = slil_hyperparams_file()
+    with open(path) as handle:
+        entry = dict(yaml.safe_load(handle)[entry_key(path, task)])
+    if not issubclass(get_method(method).learner_class(), SLIL):
+        entry = {k: v for k, v in entry.items() if k not in set(slil_only_keys())}
+    return entry
+
+
+def tuned_entry(protocol: Protocol, trial) -> Dict[str, Any]:
+    """A trial's YAML entry: :func:`base_entry` with the trial's hyperparameters over it (a sampled ``normalize``
+    stays a mapping, which RL-Zoo and :func:`sb3_slil.common.zoo_config.vecnormalize_kwargs` both read)."""
+    return {**base_entry(protocol.method, protocol.task), **trial.user_attrs["hyperparams"]}
+
+
+#: the first lines of a hyperparameters file made for a method's named entries (one RL-Zoo cannot train, or kde,
+#: whose RL-Zoo config is slil.yml)
+NEW_FILE_HEADER = """\
+# {method} hyperparameters in RL-Zoo's format: named entries only (e.g. Walker2d-v4-tuned), written by
+# `python benchmarks/tune.py write --method {method}`;
+# make_learner("{method}", env, **entry_hyperparams("{method}", NAME)) builds one (sb3_slil.common.zoo_config).
+# {why}
+"""
+WHY_NO_ZOO_CONFIG = {"kde": "RL-Zoo's --algo kde reads slil.yml.",
+                     "gail": "RL-Zoo cannot train GAIL (no SB3 algorithm).",
+                     "bc": "RL-Zoo cannot train BC (no SB3 algorithm)."}
+
+
+def write_best(protocol: Protocol, study: Optional[str] = None, storage: Optional[str] = None,
+               entry: Optional[str] = None, force: bool = False, path: Optional[Path] = None) -> Path:
+    """Write the study's best complete trial as entry ``entry`` (default ``<task>-tuned``) of the method's
+    hyperparameters file (or ``path``), and link a new file into the repository's hyperparams/.  Returns the
+    file."""
+    from optuna.trial import TrialState
+
+    from sb3_slil.common.zoo_config import hyperparams_file, write_entry
+
+    handle = open_study(protocol, study, storage, create=False)
+    complete = handle.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    if not complete:
+        raise TuningError(f"study {handle.study_name}: no complete trial yet")
+    best = handle.best_trial
+    done = counts(handle)
+    entry = entry or f"{protocol.task}-tuned"
+    first, last = best.user_attrs["eval_env_seeds"]
+    target = Path(path) if path is not None else hyperparams_file(protocol.method)
+    trial_is = (f"one BC fit on {protocol.n_demonstrations or 'all'} demonstrations of {protocol.task}"
+                if protocol.method == "bc" else f"{protocol.timesteps:,} env steps on {protocol.task} with "
+                                                f"{protocol.n_demonstrations or 'all'} demonstrations")
+    comment = [f"Tuned {datetime.date.today().isoformat()}: the best of {done['complete']} complete and "
+               f"{done['pruned']} pruned trials of study {handle.study_name}",
+               f"({storage or _relative(default_storage(handle.study_name))}), each {trial_is}.",
+               f"Trial {best.number}: scaled return {best.value:.3f} on {protocol.eval_episodes} deterministic "
+               f"episodes with the true reward,",
+               f"env seeds {first}-{last}, which no training used."]
+    if protocol.method != "bc":
+        comment.append("Over the task's slil.yml entry as it was then"
+                       + ("." if protocol.method in WHY_NO_ZOO_CONFIG else
+                          f"; the {protocol.task} entry above is unchanged."))
+    header = NEW_FILE_HEADER.format(method=protocol.method, why=WHY_NO_ZOO_CONFIG.get(protocol.method, ""))
+    new = not target.exists()
+    write_entry(target, entry, tuned_entry(protocol, best), comment=tuple(comment), header=header, replace=force,
+                by="`python benchmarks/tune.py write` (--force)")
+    if new and path is None:
+        link = REPOSITORY / "hyperparams" / target.name
+        if not link.exists():
+            link.symlink_to(Path("..") / target.relative_to(REPOSITORY))
+    return target
+
+
+def _relative(storage: str) -> str:
+    return storage.replace(f"sqlite:///{REPOSITORY}/", "sqlite:///")
+
+
+def show(protocol: Protocol, study: Optional[str] = None, storage: Optional[str] = None) -> str:
+    """One line per trial: state, value, the evaluations reached, time, hyperparameters."""
+    handle = open_study(protocol, study, storage, create=False)
+    lines = [f"study {handle.study_name}: " + ", ".join(f"{v} {k}" for k, v in counts(handle).items())]
+    for trial in handle.get_trials(deepcopy=False):
+        value = "" if trial.value is None else f"{trial.value:.3f}"
+        curve = " ".join(f"{s // 1000}k:{v:.2f}" for s, v in trial.user_attrs.get("curve", []))
+        error = f" error: {trial.user_attrs['error']}" if "error" in trial.user_attrs else ""
+        lines.append(f"  trial {trial.number:3d} {trial.state.name.lower():8s} {value:>6s}  [{curve}]  "
+                     f"{trial.user_attrs.get('train_s', 0) / 60:.1f} min{error}  "
+                     f"{json.dumps(trial.user_attrs.get('hyperparams', trial.params), sort_keys=True)}")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------------------------ CLI
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="tune.py", description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", required=True)
+    shared = argparse.ArgumentParser(add_help=False)
+    shared.add_argument("--method", required=True, help=f"one of {', '.join(METHODS)}")
+    shared.add_argument("--task", default="Walker2d-v4")
+    shared.add_argument("--n-demonstrations", type=int, default=4, help="expert trajectories (0: all bundled)")
+    shared.add_argument("--timesteps", type=int, default=200_000, help="env steps a trial")
+    shared.add_argument("--eval-every", type=int, default=50_000, help="env steps between a trial's evaluations")
+    shared.add_argument("--eval-episodes", type=int, default=10, help="episodes an evaluation")
+    shared.add_argument("--study", help="the study's name (default <method>-<task>-n<demonstrations>)")
+    shared.add_argument("--storage", help="an Optuna RDB URL (default sqlite:///benchmarks/results/studies/"
+                                          "<study>.db)")
+    go = commands.add_parser("run", parents=[shared], help="add trials to the study")
+    go.add_argument("--n-trials", type=int,
+                    help="trials this process runs (default 1, or up to --max-total-trials)")
+    go.add_argument("--max-total-trials", type=int, help="stop once the study holds this many complete, pruned or "
+                                                         "running trials")
+    go.add_argument("--n-startup-trials", type=int, default=10, help="random trials before TPE, and trials "
+                                                                     "before pruning starts (RL-Zoo's 10)")
+    go.add_argument("--sampler-seed", type=int, help="seed of TPE (default: a fresh one, so that parallel "
+                                                     "processes do not draw the same settings)")
+    go.add_argument("--keep", action="store_true", help="keep each trial's cell folder")
+    commands.add_parser("show", parents=[shared], help="list the study's trials")
+    write = commands.add_parser("write", parents=[shared], help="write the best trial into the method's "
+                                                                "hyperparameters file")
+    write.add_argument("--entry", help="the entry's name (default <task>-tuned)")
+    write.add_argument("--force", action="store_true", help="replace an entry written before")
+    return parser
+
+
+class _Stopped(KeyboardInterrupt):
+    """SIGTERM, raised where the process is: Optuna then marks the running trial failed, as for Ctrl-C."""
+
+
+def _stop(signum, _frame):
+    raise _Stopped(signum)
+
+
+def main(argv=None) -> int:
+    import logging
+
+    import optuna
+
+    from sb3_slil.common.errors import SLILInputError
+
+    args = build_parser().parse_args(argv)
+    try:
+        protocol = Protocol(args.method, args.task, args.n_demonstrations if args.n_demonstrations > 0 else None,
+                            args.timesteps, args.eval_every, args.eval_episodes)
+        if args.command == "run":
+            for name in ("n_trials", "max_total_trials"):
+                value = getattr(args, name)
+                if value is not None and value < 1:
+                    raise TuningError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
+            optuna.logging.get_logger("optuna").setLevel(logging.WARNING)  # our lines say it, shorter
+            signal.signal(signal.SIGTERM, _stop)
+            run(protocol, args.n_trials, args.max_total_trials, args.study, args.storage, args.n_startup_trials,
+                args.sampler_seed, args.keep)
+        elif args.command == "show":
+            print(show(protocol, args.study, args.storage))
+        else:
+            path = write_best(protocol, args.study, args.storage, args.entry, args.force)
+            print(f"tune.py: wrote entry {args.entry or protocol.task + '-tuned'} into {path}")
+        return 0
+    except (TuningError, SLILInputError) as exc:
+        print(f"tune.py: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as exc:
+        signum = exc.args[0] if isinstance(exc, _Stopped) else signal.SIGINT
+        print(f"tune.py: stopped by {signal.Signals(signum).name}; the trial is marked failed, and a rerun goes "
+              "on with the study", file=sys.stderr)
+        return 128 + signum
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,183 @@
+"""The tuning driver (benchmarks/tune.py): the objective's score, every method's sampler, resuming a study, and a
+best trial written into a hyperparameters file and read back."""
+
+import json
+import shutil
+import time
+
+import optuna
+import pytest
+
+import tune  # benchmarks/tune.py: pytest's pythonpath (pyproject.toml) has benchmarks/
+from runner.cells import Cell
+from runner.seeds import EVAL_OFFSET, assert_disjoint
+from sb3_slil.baselines import make_learner
+from sb3_slil.common.zoo_config import entry_hyperparams, slil_hyperparams_file, zoo_config
+
+TASK = "Walker2d-v4"
+#: the tests below ask and tell trials by hand on a storage with heartbeats, which Optuna means for optimize()
+HAND_MADE = pytest.mark.filterwarnings("ignore:Heartbeat of storage is supposed to be used with Study.optimize")
+#: a learner small enough for a test, put over whatever the real sampler drew
+TINY_PPO = {"n_steps": 64, "batch_size": 32, "n_epochs": 1,
+            "policy_kwargs": "dict(net_arch=[16], activation_fn=nn.ReLU, log_std_init=-1.0)"}
+TINY_BC = {"n_epochs": 1, "batch_size": 256, "policy_kwargs": "dict(net_arch=[16])"}
+
+
+def _tiny(trial, method, task):
+    params = tune.sample_hyperparams(trial, method, task)  # every knob drawn, as in a real trial
+    return {**params, **(TINY_BC if method == "bc" else TINY_PPO)}
+
+
+def _storage(tmp_path, name="study"):
+    return f"sqlite:///{tmp_path / f'{name}.db'}"
+
+
+def test_objective_is_the_scaled_return_of_unseen_seed_episodes(tmp_path):
+    from runner.train import last_checkpoint, reopen_learner
+    from sb3_slil.common.paths import cache_dir
+    from sb3_slil.experts.evaluation import evaluate_learner
+
+    protocol = tune.Protocol("pwil_ppo", TASK, 4, timesteps=256, eval_every=128, eval_episodes=2)
+    study = tune.run(protocol, n_trials=1, storage=_storage(tmp_path), keep=True, sample=_tiny, sampler_seed=0)
+    (trial,) = study.trials
+    assert trial.state == optuna.trial.TrialState.COMPLETE
+    assert sorted(trial.intermediate_values) == [1, 2]  # one report per evaluation, for the pruner
+    attrs = trial.user_attrs
+    assert attrs["seed"] == tune.FIRST_SEED and [s for s, _ in attrs["curve"]] == [128, 256]
+    first, last = attrs["eval_env_seeds"]
+    eval_seeds = list(range(first, last + 1))
+    assert len(eval_seeds) == 2 and first >= EVAL_OFFSET
+    assert attrs["train_env_seeds"] and not set(attrs["train_env_seeds"]) & set(eval_seeds)
+    assert_disjoint(attrs["train_env_seeds"], eval_seeds)
+    # the value is what evaluate_learner gives the trained learner on those seeds, with the env's own reward
+    cell = Cell.make(tune.EXPERIMENT, TASK, "pwil_ppo", 4, attrs["seed"], 256, attrs["hyperparams"])
+    learner = reopen_learner(cell, last_checkpoint(cache_dir() / "tuning" / study.study_name / "trial-0"))
+    result = evaluate_learner(learner, TASK, 2, first, learner.get_vec_normalize_env())
+    assert trial.value == pytest.approx(result["scaled_return"], abs=1e-6)
+    assert attrs["mean_return"] == pytest.approx(result["mean_return"], abs=1e-6)
+    # the sampled learner is the one that trained: its reward normalization and its log σ₀
+    assert learner.get_vec_normalize_env().norm_reward == attrs["hyperparams"]["normalize"]["norm_reward"]
+    assert learner.policy_kwargs["log_std_init"] == -1.0
+    assert learner.learning_rate == attrs["hyperparams"]["learning_rate"]
+
+
+@pytest.mark.parametrize("method", tune.METHODS)
+def test_each_sampler_yields_settings_its_builder_takes(method):
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=3), direction="maximize")
+    for _ in range(2):
+        trial = study.ask()
+        params = tune.sample_hyperparams(trial, method, TASK)
+        assert json.loads(json.dumps(params)) == params  # JSON data: a cell's overrides, a trial attribute
+        Cell.make(tune.EXPERIMENT, TASK, method, 4, 0, 1000, params)
+        assert "log_std_init" in trial.params and "learning_rate" in trial.params and "net_arch" in trial.params
+        assert ("norm_reward" in trial.params) == tune.normalizes_reward(method) == ("normalize" in params)
+        # SLIL's flow for 4 demonstrations is fitted on first use (minutes): the bundled flow builds the same class
+        learner = make_learner(method, TASK, n_demonstrations=None if method == "slil" else 4, seed=0,
+                               device="cpu", **params)
+        log_std = learner.policy.log_std.detach().numpy()
+        assert log_std == pytest.approx(trial.params["log_std_init"])
+        if method == "gail":
+            assert learner.disc_lr == trial.params["disc_lr"]
+            assert learner.trainer.gen_train_timesteps == trial.params["gen_train_timesteps"]
+        study.tell(trial, 0.0)
+    assert {"slil", "kde", "dril", "pwil_ppo", "gail", "bc"} <= set(tune.METHODS)
+
+
+def test_a_study_resumes_from_its_file_and_refuses_another_protocol(tmp_path):
+    protocol = tune.Protocol("bc", TASK, 4, eval_episodes=2)
+    storage = _storage(tmp_path)
+    tune.run(protocol, n_trials=1, storage=storage, sample=_tiny, sampler_seed=0)
+    study = tune.run(protocol, n_trials=1, storage=storage, sample=_tiny)  # a later process goes on with it
+    assert tune.counts(study)["complete"] == 2 and [t.number for t in study.trials] == [0, 1]
+    assert {t.user_attrs["seed"] for t in study.trials} == {tune.FIRST_SEED, tune.FIRST_SEED + 1}
+    assert len(tune.run(protocol, max_total_trials=2, storage=storage, sample=_tiny).trials) == 2  # budget met
+    with pytest.raises(tune.TuningError, match="another protocol.*eval_episodes=2 there, 3 here"):
+        tune.open_study(tune.Protocol("bc", TASK, 4, eval_episodes=3), storage=storage)
+    assert "study bc-Walker2d-v4-n4: 2 complete" in tune.show(protocol, storage=storage)
+
+
+@HAND_MADE
+def test_a_killed_trial_is_marked_failed_and_not_counted(tmp_path, monkeypatch):
+    protocol = tune.Protocol("bc", TASK, 4, eval_episodes=2)
+    storage = _storage(tmp_path)
+    study = tune.open_study(protocol, storage=storage)
+    dead = study.ask()  # a trial whose process was killed: a heartbeat once, then none
+    study._storage.record_heartbeat(dead._trial_id)
+    monkeypatch.setattr(tune, "GRACE_PERIOD", 1)
+    time.sleep(2.5)
+    study = tune.run(protocol, max_total_trials=1, storage=storage, sample=_tiny, sampler_seed=0)
+    states = [t.state for t in study.trials]
+    assert states == [optuna.trial.TrialState.FAIL, optuna.trial.TrialState.COMPLETE]
+
+
+def test_a_study_of_another_program_is_refused(tmp_path):
+    storage = _storage(tmp_path)
+    other = optuna.create_study(storage=storage, study_name="bc-Walker2d-v4-n4", direction="maximize")
+    other.add_trial(optuna.trial.create_trial(value=1234.0))  # a raw return, as RL-Zoo's -optimize scores
+    with pytest.raises(tune.TuningError, match="not made by benchmarks/tune.py"):
+        tune.open_study(tune.Protocol("bc", TASK, 4), storage=storage)
+
+
+def _finished_study(protocol, storage, method, values):
+    """A study with complete trials of sampled settings, without training (the writer reads attributes only)."""
+    study = tune.open_study(protocol, storage=storage)
+    for value in values:
+        trial = study.ask()
+        trial.set_user_attr("hyperparams", tune.sample_hyperparams(trial, method, TASK))
+        seeds = tune.evaluation_env_seeds(tune.trial_seed(trial.number), protocol.eval_episodes)
+        trial.set_user_attr("eval_env_seeds", [seeds[0], seeds[-1]])
+        study.tell(trial, value)
+    return study
+
+
+@HAND_MADE
+def test_the_best_trial_is_written_as_a_named_entry_and_read_back(tmp_path):
+    protocol = tune.Protocol("dril", TASK, 4)
+    storage = _storage(tmp_path)
+    study = _finished_study(protocol, storage, "dril", [0.2, 0.7, 0.4])
+    best = study.trials[1].user_attrs["hyperparams"]
+    path = tmp_path / "dril.yml"
+    shutil.copy(tune.REPOSITORY / "sb3_slil" / "data" / "hyperparams" / "dril.yml", path)
+    before = path.read_text()
+    tune.write_best(protocol, storage=storage, path=path)
+    text = path.read_text()
+    assert text.startswith(before.rstrip("\n"))  # every old entry, anchor and comment stays as it was
+    assert "Trial 1: scaled return 0.700" in text and "each 200,000 env steps on Walker2d-v4" in text
+    assert zoo_config(path, TASK) == zoo_config(tune.REPOSITORY / "hyperparams" / "dril.yml", TASK)
+    # the project's readers: RL-Zoo's split, and make_learner's keyword arguments
+    config = zoo_config(path, f"{TASK}-tuned")
+    assert config.normalize_kwargs == {**best["normalize"], "gamma": best["gamma"]}
+    assert config.algo_kwargs["learning_rate"] == best["learning_rate"]
+    assert config.algo_kwargs["policy_kwargs"]["log_std_init"] == study.trials[1].params["log_std_init"]
+    entry = entry_hyperparams("dril", f"{TASK}-tuned", path=path)
+    assert {k: entry[k] for k in best if k != "normalize"} == {k: v for k, v in best.items() if k != "normalize"}
+    slil_keys = set(zoo_config(slil_hyperparams_file(), TASK).algo_kwargs) - set(config.algo_kwargs)
+    assert "lambda_gate" in slil_keys  # DRIL's builder drops SLIL's own keys, so its entry has none
+    learner = make_learner("dril", TASK, n_demonstrations=4, seed=0, device="cpu", **entry)
+    assert learner.learning_rate == best["learning_rate"] and learner.n_epochs == best["n_epochs"]
+    # written once; replaced only when asked, as one block
+    with pytest.raises(ValueError, match="has an entry 'Walker2d-v4-tuned' already"):
+        tune.write_best(protocol, storage=storage, path=path)
+    tune.write_best(protocol, storage=storage, path=path, force=True)
+    assert path.read_text().count(f"\n{TASK}-tuned:") == 1
+
+
+@HAND_MADE
+def test_a_method_without_a_file_gets_one_for_its_named_entries(tmp_path):
+    protocol = tune.Protocol("bc", TASK, 4)
+    storage = _storage(tmp_path)
+    study = _finished_study(protocol, storage, "bc", [0.5])
+    path = tmp_path / "bc.yml"
+    tune.write_best(protocol, storage=storage, path=path)
+    assert path.read_text().startswith("# bc hyperparameters in RL-Zoo's format: named entries only")
+    entry = entry_hyperparams("bc", f"{TASK}-tuned", path=path)
+    assert entry == study.best_trial.user_attrs["hyperparams"]
+    learner = make_learner("bc", TASK, n_demonstrations=4, seed=0, device="cpu", **entry)
+    assert learner.n_epochs == entry["n_epochs"] and learner.batch_size == entry["batch_size"]
+
+
+def test_cli_refuses_bad_input_in_one_line(capsys):
+    assert tune.main(["run", "--method", "pwil"]) == 2
+    assert "SAC's PWIL is left out of the first pass" in capsys.readouterr().err
+    assert tune.main(["run", "--method", "slil", "--timesteps", "0"]) == 2
+    assert "timesteps must be a positive whole number" in capsys.readouterr().err
