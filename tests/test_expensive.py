@@ -48,13 +48,7 @@ def test_slil_reaches_the_reacher4_targets():
 EXPERT_BARS = {"Walker2d-v4": (4500.0, 0.95), "Ant-v4": (4500.0, 0.95), "Hopper-v4": (3400.0, 0.95)}
 
 
-@pytest.mark.parametrize("env_id", [
-    "Walker2d-v4", "Ant-v4",
-    pytest.param("Hopper-v4", marks=pytest.mark.xfail(strict=True, reason=(
-        "the bundled Hopper expert (TRPO, 1M steps, seed 0) falls in most episodes (2827 +- 946, 705 steps); "
-        "retraining with TRPO (seed 1 to 2.5M, seed 0 resumed to 1.75M, seed 2 to 1.5M) did not reach the bar "
-        "(experts issue)"))),
-])
+@pytest.mark.parametrize("env_id", ["Walker2d-v4", "Ant-v4", "Hopper-v4"])
 def test_bundled_expert_meets_the_experts_issue_bar(env_id):
     """A learner's scaled return 1 must mean "as good as the expert": the expert must not fall (50 fresh episodes,
     seeds from 2000, which neither the bundled statistics (1000+) nor the demonstrations (0) used)."""

@@ -29,9 +29,10 @@ def _parser() -> ArgumentParser:
     train.add_argument("--run-dir", type=Path, default=None, help="checkpoint folder (default: in the cache)")
     train.add_argument("--checkpoint-every", type=positive_int, default=50_000,
                        help="env steps between checkpoints")
-    train.add_argument("--select", choices=("last", "best"), default="last",
-                       help="install the last checkpoint, or the one with the best mean return on 10 evaluation "
-                            "episodes taken every --select-every env steps (as RL-Zoo's best_model.zip)")
+    train.add_argument("--select", choices=("last", "best"), default=None,
+                       help="which checkpoint to install: the last, or the one with the best mean return on 10 "
+                            "evaluation episodes taken every --select-every env steps (as RL-Zoo's "
+                            "best_model.zip); default: the task's (best for Hopper-v4, last otherwise)")
     train.add_argument("--select-every", type=positive_int, default=25_000,
                        help="env steps between the evaluations of --select best")
     train.add_argument("--mode", type=non_negative_int, action="append", default=None,

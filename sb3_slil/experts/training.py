@@ -361,7 +361,7 @@ def _previous_training(manifest: Optional[Dict[str, Any]], k: int) -> Dict[str, 
 
 def train_expert(env_id: str, out_dir: Optional[Path] = None, run_dir: Optional[Path] = None,
                  n_timesteps: Optional[int] = None, seed: int = 0, checkpoint_every: int = 50_000,
-                 progress_bar: bool = True, modes: Optional[list] = None, select: str = "last",
+                 progress_bar: bool = True, modes: Optional[list] = None, select: Optional[str] = None,
                  select_every: int = 25_000) -> Path:
     """Train every mode of ``env_id``'s expert and write it (manifest last) to ``out_dir``.
 
@@ -373,15 +373,17 @@ def train_expert(env_id: str, out_dir: Optional[Path] = None, run_dir: Optional[
         folder's manifest said of it (an older manifest without per-mode fields: its top-level budget and
         ``seed + k``), so retraining some modes never misstates how the others were trained.  The top-level
         ``n_timesteps_per_mode`` and ``seed`` are those of this call.
-    :param select: which checkpoint becomes the expert: ``"last"``, or ``"best"`` — the one that scored the
+    :param select: which checkpoint becomes the expert (default: the task's ``expert_select``): ``"last"``, or
+        ``"best"`` — the one that scored the
         highest mean return on :data:`SELECTION_EPISODES` evaluation episodes, taken every ``select_every`` env
         steps (env seeds apart from the demonstrations' and the expert table's; the manifest records its score).
     """
+    task = get_task(env_id)
+    select = task.expert_select if select is None else select
     if select not in ("last", "best"):
         from sb3_slil.common.errors import SLILInputError
 
         raise SLILInputError(f"select must be 'last' or 'best', not {select!r}")
-    task = get_task(env_id)
     gym.spec(env_id)  # fail early, with gymnasium's own message, on an env that cannot be made
     out_dir = Path(out_dir) if out_dir is not None else expert_dir(env_id)
     run_dir = Path(run_dir) if run_dir is not None else cache_dir() / "expert_runs" / task.slug

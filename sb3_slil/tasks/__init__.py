@@ -40,6 +40,9 @@ class Task:
     n_timesteps: Optional[int] = None
     #: the algorithm that trains the expert: TRPO (sb3-contrib; the paper's choice) or SB3's ``"sac"``/``"ppo"``
     expert_algo: str = "trpo"
+    #: which checkpoint of the expert's run is installed: the ``"last"``, or the ``"best"`` on held-out
+    #: evaluation episodes (``python -m sb3_slil.experts train --select``)
+    expert_select: str = "last"
 
     @property
     def multimodal(self) -> bool:
@@ -69,7 +72,11 @@ TASKS: Dict[str, Task] = {
         Task(f"{NAMESPACE}/Reacher1-v0", _reacher_modes(1), "ReacherBulletEnv-v0", n_timesteps=200_000),
         Task(f"{NAMESPACE}/Reacher2-v0", _reacher_modes(2), "ReacherBulletEnv-v0", n_timesteps=200_000),
         Task(f"{NAMESPACE}/Reacher4-v0", _reacher_modes(4), "ReacherBulletEnv-v0", n_timesteps=200_000),
-        Task("Hopper-v4", zoo_hyperparams="Hopper-v4"),
+        # RL-Zoo's 1M steps (seed 0) fell in most episodes (2827 +- 946, 705 steps); so did seeds 1 and 2 and longer
+        # runs (1.5M-2.5M), whose last checkpoints were worse than earlier ones. Seed 4 with the best of its
+        # evaluations every 25k steps (10 episodes) kept the 875k-step policy: 98% of 50 fresh episodes run to the
+        # time limit (expert table). The run was stopped at 1.1M once that bar was met.
+        Task("Hopper-v4", zoo_hyperparams="Hopper-v4", n_timesteps=1_100_000, expert_select="best"),
         # RL-Zoo's 1M steps left this expert falling after ~300 steps in most episodes; at 2M it still fell in
         # 15-28% of episodes (7 of its 25 demonstrations); resumed to 3M (seed 0), where fresh episodes and all 25
         # demonstrations run to the time limit (expert table).
