@@ -75,15 +75,17 @@ def _parse_override(text: str, experiment):
 
 
 #: cell fields ``--only`` selects by
-FILTER_FIELDS = ("task", "method", "n_demonstrations", "seed", "timesteps")
+FILTER_FIELDS = ("task", "method", "variant", "n_demonstrations", "seed", "timesteps")
 
 
-def _field(cell, key: str) -> str:
+def _field(cell, key: str, experiment=None) -> str:
+    if key == "variant":  # the experiment's name for a method with overrides (its method without one)
+        return experiment.variant_name(cell) if experiment is not None else cell.method
     value = getattr(cell, key)
     return "all" if value is None else str(value)
 
 
-def _select(cells, texts):
+def _select(cells, texts, experiment=None):
     """The cells whose fields take one of the values ``--only FIELD=V1,V2`` names (every ``--only`` must hold)."""
     for text in texts:
         key, sep, raw = text.partition("=")
@@ -91,9 +93,9 @@ def _select(cells, texts):
             raise _CliError(f"--only {text!r}: expected FIELD=VALUE[,VALUE...] with FIELD one of "
                             f"{', '.join(FILTER_FIELDS)}")
         values = set(raw.split(","))
-        selected = [cell for cell in cells if _field(cell, key) in values]
+        selected = [cell for cell in cells if _field(cell, key, experiment) in values]
         if not selected:
-            known = ", ".join(dict.fromkeys(_field(cell, key) for cell in cells))
+            known = ", ".join(dict.fromkeys(_field(cell, key, experiment) for cell in cells))
             raise _CliError(f"--only {text!r}: no cell left; {key} values here: {known}")
         cells = selected
     return cells
@@ -151,7 +153,7 @@ def main(argv=None) -> int:
             raise _CliError(f"--workers {args.workers}: need at least 1 (leave it out for all CPUs)")
         experiment = experiments.get(args.experiment)
         overrides = [_parse_override(text, experiment) for text in args.overrides]
-        cells = _select(_apply(experiment.grid(), overrides), args.only)
+        cells = _select(_apply(experiment.grid(), overrides), args.only, experiment)
         if args.shard:
             cells = shard(cells, *_parse_shard(args.shard))
         store = ResultStore(args.results_dir, experiment.name)

@@ -208,11 +208,11 @@ def test_dry_run_lists_the_grid_with_a_cpu_estimate(tmp_path, capsys, monkeypatc
     out = capsys.readouterr().out.strip().splitlines()
     listed = [line.split()[-1] for line in out[:-1]]
     # 7 methods x 3 seeds: Reacher2 at 25 demonstrations, Reacher4 at 25 and 4, HalfCheetah2 at 25; + the expert
-    # once per task and seed
-    assert len(listed) == 7 * 3 * (1 + 2 + 1) + 3 * 3 == 93
-    assert out[-1].startswith("93 cells: 0 done, 93 pending, about ") and "CPU-hours" in out[-1]
-    grid = mc.grid()
-    assert [c.id for c in grid] == listed
+    # once per task and seed; + 2 mixture variants on each of those 4 task/demonstration settings x 3 seeds
+    assert len(listed) == 7 * 3 * (1 + 2 + 1) + 3 * 3 + 2 * 3 * 4 == 117
+    assert out[-1].startswith("117 cells: 0 done, 117 pending, about ") and "CPU-hours" in out[-1]
+    grid = [c for c in mc.grid() if not c.overrides]  # the baselines' grid, the variants below
+    assert [c.id for c in mc.grid()] == listed
     count = lambda **kv: sum(all(getattr(c, k) == v for k, v in kv.items()) for c in grid)  # noqa: E731
     assert count(task=mc.REACHER2) == 21 + 3 and count(task=mc.REACHER4) == 42 + 3
     assert count(task=mc.CHEETAH2) == 21 + 3 and count(method="expert") == 9
@@ -223,19 +223,23 @@ def test_dry_run_lists_the_grid_with_a_cpu_estimate(tmp_path, capsys, monkeypatc
     assert {c.timesteps for c in grid if c.method not in ("bc", "expert") and c.task == mc.CHEETAH2} == {1_000_000}
     assert {c.timesteps for c in grid if c.method in ("bc", "expert")} == {0}
     assert all(not c.overrides for c in grid) and grid[0].method == "expert"
+    assert mc.grid()[-24:] == mc.mixture_cells()
     # every cell costs something, a 1M-step cell more than a 200k one
     assert mc.budget(grid[-1]) > mc.budget(grid[10]) > mc.budget(grid[0]) > 0
 
 
-def test_mixture_variants_are_kept_out_of_the_grid_and_named_by_their_overrides():
-    assert mc.MIXTURE_IN_GRID is False
+def test_mixture_variants_are_named_by_their_overrides():
     cells = mc.mixture_cells()
     assert len(cells) == 2 * 3 * 4
     slil = next(c for c in cells if c.method == "slil")
     assert slil.kwargs == {"policy": "MixtureMlpPolicy", "policy_kwargs": {"n_components": 4}}
     assert mc.variant_of({"method": "slil", "overrides": json.dumps(slil.kwargs)}) == "slil_mixture"
     assert mc.variant_of({"method": "slil", "overrides": "{}"}) == "slil"
-    assert not {c.id for c in cells} & {c.id for c in mc.grid()}
+    assert not {c.id for c in cells} & {c.id for c in mc.grid() if not c.overrides}
+    # --only variant= selects by that name: the mixture cells, or the plain method without them
+    assert sweep._select(mc.grid(), ["variant=slil_mixture"], mc.EXPERIMENTS[0]) == [c for c in cells if c.method == "slil"]
+    assert all(not c.overrides for c in sweep._select(mc.grid(), ["variant=slil"], mc.EXPERIMENTS[0]))
+    assert len(sweep._select(mc.grid(), ["method=slil"], mc.EXPERIMENTS[0])) == 12 + 12
 
 
 def test_overrides_the_cell_sets_itself_are_refused():
@@ -254,7 +258,7 @@ def test_a_tiny_bc_cell_and_the_expert_run_through_the_sweep_and_draw(tmp_path, 
     for key, value in {**PACKAGE, "SB3_SLIL_CACHE": str(tmp_path / "cache")}.items():
         monkeypatch.setenv(key, value)
     results = tmp_path / "results"
-    status = sweep.main(["mode_coverage", "--only", "task=sb3_slil/Reacher4-v0", "--only", "method=bc,expert",
+    status = sweep.main(["mode_coverage", "--only", "task=sb3_slil/Reacher4-v0", "--only", "variant=bc,expert",
                          "--only", "n_demonstrations=4,all", "--only", "seed=0", "--set", "n_epochs=2",
                          "--set", "eval_episodes=5", "--workers", "1", "--results-dir", str(results),
                          "--no-progress"])

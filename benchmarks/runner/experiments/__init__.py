@@ -40,6 +40,8 @@ class Experiment:
     :param description: one line for the list of experiments.
     :param budget: ``budget(cell) -> float``, a cell's work in the unit ``seconds_per_step`` is counted in, for
         an experiment whose cells take no env steps (a flow's training iterations); None: ``cell.timesteps``.
+    :param variant: ``variant(cell) -> str``, the name the report gives a cell (a method with overrides, e.g.
+        ``slil_mixture``), which ``--only variant=NAME`` selects by; None: the cell's method.
     """
 
     name: str
@@ -50,6 +52,10 @@ class Experiment:
     seconds_per_step: float = 1e-3
     description: str = ""
     budget: Optional[Callable[[Cell], float]] = None
+    variant: Optional[Callable[[Cell], str]] = None
+
+    def variant_name(self, cell: Cell) -> str:
+        return self.variant(cell) if self.variant is not None else cell.method
 
     def work(self, cell: Cell) -> float:
         """``budget(cell)``, or the cell's env steps."""

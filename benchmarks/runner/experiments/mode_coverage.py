@@ -62,17 +62,14 @@ VISITED_SAMPLE = 500
 #: runner-level overrides this experiment reads itself (they are not learner arguments)
 RUNNER_KEYS = ("eval_episodes",)
 
-#: Mixture-policy variants (issue 29, "a policy that can keep the modes"): name -> (method, overrides).  They
-#: are left out of the grid (``MIXTURE_IN_GRID``) so that the baselines' grid stands alone; set it to add their
-#: 24 cells (``sb3_slil.slil.policies.MixtureMlpPolicy`` and BC's ``policy=`` landed in 2787024, and a tiny cell
-#: of each variant ran through :func:`run` then).  A variant is its base method's cell with these overrides
+#: Mixture-policy variants (issue 29, "a policy that can keep the modes"): name -> (method, overrides), 24 cells
+#: at the end of the grid, after every baseline's (``sb3_slil.slil.mixture.MixtureMlpPolicy``).  A variant is its base method's cell with these overrides
 #: (SLIL's builder pops ``policy``; BC's cell passes its overrides to ``make_learner("bc")``), so it trains and
 #: reopens through the same code; the report names it by :func:`variant_of`.
 MIXTURE_VARIANTS = {
     "slil_mixture": ("slil", {"policy": "MixtureMlpPolicy", "policy_kwargs": {"n_components": 4}}),
     "bc_mixture": ("bc", {"policy": "MixtureMlpPolicy", "policy_kwargs": {"n_components": 4}}),
 }
-MIXTURE_IN_GRID = False
 
 
 @functools.lru_cache(maxsize=None)
@@ -97,7 +94,7 @@ def _learner_cells(tasks, methods, overrides=None) -> List[Cell]:
 
 
 def mixture_cells() -> List[Cell]:
-    """The cells of :data:`MIXTURE_VARIANTS` (in the grid only with :data:`MIXTURE_IN_GRID`)."""
+    """The cells of :data:`MIXTURE_VARIANTS`."""
     return [cell for base, overrides in MIXTURE_VARIANTS.values()
             for cell in _learner_cells(TASKS, [base], overrides)]
 
@@ -108,7 +105,7 @@ def grid() -> List[Cell]:
     figure first."""
     experts = [Cell.make("mode_coverage", task, EXPERT, None, seed, 0) for seed in SEEDS for task in TASKS]
     cells = experts + _learner_cells([REACHER4, REACHER2], METHODS) + _learner_cells([CHEETAH2], METHODS)
-    return cells + (mixture_cells() if MIXTURE_IN_GRID else [])
+    return cells + mixture_cells()
 
 
 #: CPU time of an env step relative to PPO's in a cell (the registry's ``cost``), for --dry-run
@@ -351,6 +348,11 @@ def run(cell: Cell, workdir: Path) -> List[Dict]:
 
 
 # --- report --------------------------------------------------------------------------------------------------
+
+
+def cell_variant(cell: Cell) -> str:
+    """:func:`variant_of` for a cell (``--only variant=slil_mixture``)."""
+    return variant_of({"method": cell.method, "overrides": json.dumps(cell.kwargs)})
 
 
 def variant_of(row: Dict[str, str]) -> str:
@@ -675,4 +677,4 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
 
 EXPERIMENTS = [Experiment("mode_coverage", grid, run, report, check_override, seconds_per_step=2e-3,
                           description="mode coverage (paper Fig. 1, 7, 8) of every method on Reacher2/4 and "
-                                      "HalfCheetah2", budget=budget)]
+                                      "HalfCheetah2", budget=budget, variant=cell_variant)]
