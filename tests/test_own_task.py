@@ -2,7 +2,8 @@
 
 The demonstrations are made here, by a uniform random policy (a few short episodes): these tests check that the
 path works end to end — inputs accepted, the flow fitted once and cached, learning, saving and loading, RL-Zoo,
-the CLIs and each refusal — not how well anything imitates.  Fits use tiny settings (``flow_kwargs``).
+the CLIs and each refusal — not how well anything imitates.  Fits use tiny settings (``flow_kwargs``).  How well
+SLIL imitates a real expert on this path is the expensive test at the end (``benchmarks/own_task.py``).
 """
 
 import subprocess
@@ -292,3 +293,33 @@ def test_evaluate_learner_on_an_unshipped_env_reports_raw_or_reference_scaled_re
     assert raw["scaled_return"] is None and np.isfinite(raw["mean_return"])
     scaled = evaluate_learner(model, ENV, 1, seed=1000, reference=(-150.0, -1200.0))
     assert scaled["scaled_return"] == pytest.approx((raw["mean_return"] + 1200.0) / 1050.0)
+
+
+# ------------------------------------------------------------------------------------------- measured (expensive)
+@pytest.mark.expensive
+def test_own_task_slil_reaches_0_9_of_a_user_s_expert_beside_bc(tmp_path):
+    """The issue's measured claim, on the README's path: an RL-Zoo SAC expert trained here, 10 demonstrations
+    recorded from its zip, a flow fitted by ``flows train --demonstrations``, then SLIL for 100k env steps; scaled
+    by ``experts stats``' expert and random returns, on 50 fresh episodes from env seed 2000.  BC on the same
+    demonstrations is reported beside it, not asserted (measured by ``python benchmarks/own_task.py --learner-seeds
+    0 1 2``: SLIL 0.946, 0.952, 0.943, BC 0.08, 0.27, 0.20).  About 5 CPU minutes (301 s measured), one thread."""
+    import resource
+    import time
+
+    import own_task  # benchmarks/own_task.py (pytest's pythonpath has benchmarks/)
+
+    def cpu():
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return time.process_time() + children.ru_utime + children.ru_stime
+
+    start = cpu()
+    result = own_task.run(tmp_path / "run", seed=0, learner_seeds=(0,))
+    slil, bc = result["learners"][0]["slil"], result["learners"][0]["bc"]
+    print(f"\nown task ({own_task.ENV}): expert {result['expert']['mean']:.1f}, random "
+          f"{result['random']['mean']:.1f}; "
+          f"SLIL {slil['scaled_return']:.3f} ({slil['mean_return']:.1f}), BC {bc['scaled_return']:.3f} "
+          f"({bc['mean_return']:.1f}); CPU {cpu() - start:.0f} s ({result['cpu_s']}, SLIL {slil['cpu_s']}, "
+          f"BC {bc['cpu_s']})")
+    assert result["expert"]["mean"] > result["random"]["mean"] + 500, result  # an expert worth imitating
+    assert slil["scaled_return"] >= 0.9, result
+    assert np.isfinite(bc["scaled_return"])  # measured beside SLIL; the issue asks nothing of it
