@@ -33,7 +33,9 @@ def test_zoo_policy_kwargs_are_parsed_without_eval():
 def test_expert_config_follows_rl_zoo():
     kwargs, n_envs, normalize, steps = expert_config(get_task("Hopper-v4"))
     zoo = read_zoo_entry(zoo_hyperparams_file("trpo"), "Hopper-v4")
-    assert steps == int(zoo["n_timesteps"]) and n_envs == zoo["n_envs"]
+    assert steps == get_task("Hopper-v4").n_timesteps == 1_100_000 and n_envs == zoo["n_envs"]  # the task's budget
+    cartpole_steps = expert_config(get_task("CartPole-v1"))[3]  # a task without its own budget takes RL-Zoo's
+    assert cartpole_steps == int(read_zoo_entry(zoo_hyperparams_file("trpo"), "CartPole-v1")["n_timesteps"])
     assert normalize == {"gamma": zoo["gamma"]}  # RL-Zoo gives VecNormalize the algorithm's gamma
     assert kwargs["cg_damping"] == zoo["cg_damping"] and kwargs["n_steps"] == zoo["n_steps"]
     assert "n_timesteps" not in kwargs and "normalize" not in kwargs
