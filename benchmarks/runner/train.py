@@ -17,6 +17,10 @@ from runner.cells import Cell
 from runner.seeds import assert_disjoint, evaluation_env_seeds, training_env_seeds
 
 CURVE = "curve.json"
+#: a cell override the runner keeps for itself rather than handing it to the learner: ``gym.make`` keyword
+#: arguments for the envs a cell *trains* on (e.g. ``{"terminate_when_unhealthy": false}``, the seals-style task
+#: of ``imitation_protocol``).  Evaluation always runs on ``gym.make(task)`` itself.
+ENV_KWARGS = "env_kwargs"
 
 
 def learner_of(cell: Cell) -> Tuple[str, Dict[str, Any]]:
@@ -27,11 +31,43 @@ def learner_of(cell: Cell) -> Tuple[str, Dict[str, Any]]:
     from sb3_slil.baselines import METHODS
     from sb3_slil.slil import ABLATIONS
 
+    kwargs = {k: v for k, v in cell.kwargs.items() if k != ENV_KWARGS}  # the runner's own (env_kwargs_of)
     if cell.method in METHODS:
-        return cell.method, cell.kwargs
+        return cell.method, kwargs
     if cell.method in ABLATIONS:
-        return "slil", {**ABLATIONS[cell.method], **cell.kwargs}
+        return "slil", {**ABLATIONS[cell.method], **kwargs}
     raise ValueError(f"unknown method {cell.method!r}; known: {', '.join(sorted({*METHODS, *ABLATIONS}))}")
+
+
+def env_kwargs_of(cell: Cell) -> Optional[Dict[str, Any]]:
+    """The cell's :data:`ENV_KWARGS` override (``gym.make`` keyword arguments of its training envs), or None.
+
+    :raises ValueError: an override that is not a mapping of names."""
+    value = dict(cell.overrides).get(ENV_KWARGS)
+    if value is None:
+        return None
+    if not isinstance(value, dict) or not all(isinstance(k, str) and k.isidentifier() for k in value):
+        raise ValueError(f"{ENV_KWARGS} must map gym.make's keyword names to values, got {value!r}")
+    return dict(value) or None
+
+
+def training_env(task: str, n_envs: int, normalize: Optional[Dict[str, Any]], seed: Optional[int],
+                 env_kwargs: Optional[Dict[str, Any]] = None):
+    """The VecEnv a cell trains on: ``sb3_slil``'s ``make_env`` (what ``make_learner`` builds from an env id), or,
+    with ``env_kwargs``, the same stack (``n_envs`` copies seeded from ``seed``, VecNormalize on top) over
+    ``gym.make(task, **env_kwargs)``."""
+    from sb3_slil.common.vec_env import make_env
+
+    if not env_kwargs:
+        return make_env(task, n_envs, normalize, seed)
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_slil.common.spaces import check_state_space
+
+    venv = make_vec_env(task, n_envs=n_envs, seed=seed, env_kwargs=dict(env_kwargs))
+    check_state_space(venv.observation_space, task)
+    return VecNormalize(venv, **normalize) if normalize is not None else venv
 
 
 def _steps_a_vecenv(method: str) -> bool:
@@ -67,26 +103,34 @@ def reopen_learner(cell: Cell, checkpoint: Path, seed: Optional[int] = None, ten
     checkpoint.  An SB3-algorithm learner gets the VecEnv ``make_learner`` builds for the cell (same ``n_envs``
     and VecNormalize settings), its envs seeded from ``seed`` and the checkpoint's VecNormalize statistics
     restored; GAIL and GPRIL rebuild their env from the recorded env id, with ``seed`` (None: the seed they
-    saved).
+    saved).  A cell with :data:`ENV_KWARGS` gets its training env built with them either way (GAIL then takes
+    that VecEnv in place of its env id, seeded from ``seed``, or from the cell's first training seed when None).
 
     :param replay_buffer: also restore the replay buffer (PWIL's SAC, GPRIL): what a chunk that trains on needs.
     """
     from sb3_slil.baselines import env_settings, load_learner
-    from sb3_slil.baselines.common import make_env
     from sb3_slil.experts.storage import restore_vecnormalize
     from sb3_slil.experts.training import restore_replay_buffer
 
     method, kwargs = learner_of(cell)
+    env_kwargs = env_kwargs_of(cell)
     checkpoint = Path(checkpoint)
     options: Dict[str, Any] = {"device": "cpu"}
     if tensorboard_log is not None:
         options["tensorboard_log"] = tensorboard_log
     if _steps_a_vecenv(method):
         n_envs, normalize = env_settings(method, cell.task, **kwargs)
-        venv = make_env(cell.task, n_envs, normalize, seed)
+        venv = training_env(cell.task, n_envs, normalize, seed, env_kwargs)
         if normalize is not None:
             restore_vecnormalize(checkpoint / "vecnormalize.npz", venv)
         learner = load_learner(method, checkpoint / "model.zip", env=venv, **options)
+    elif env_kwargs:
+        # the learner restores its own VecNormalize statistics (GAIL keeps them in its zip)
+        n_envs, normalize = env_settings(method, cell.task, **kwargs)
+        env_seed = seed if seed is not None else training_env_seeds(cell.seed, 0, n_envs)[0]
+        learner = load_learner(method, checkpoint / "model.zip",
+                               env=training_env(cell.task, n_envs, normalize, env_seed, env_kwargs),
+                               **({} if seed is None else {"seed": seed}), **options)
     else:
         learner = load_learner(method, checkpoint / "model.zip", **({} if seed is None else {"seed": seed}),
                                **options)
@@ -170,7 +214,8 @@ def train_learner_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) 
     :func:`reopen_learner` (``load_learner``): a method of ``sb3_slil.baselines.METHODS`` or a learner of the SLIL
     family (:func:`learner_of`), ``cell.kwargs`` its hyperparameters over the task's settings.  SB3-algorithm
     learners get the VecEnv ``make_learner`` would build, seeded per chunk; the others (GAIL, GPRIL) rebuild
-    theirs from the env id with the chunk's seed.
+    theirs from the env id with the chunk's seed.  An :data:`ENV_KWARGS` override changes the training envs only
+    (:func:`training_env`; GAIL is then handed the VecEnv); evaluation stays on ``gym.make(cell.task)``.
 
     :param cell: the run (task, method, seed, budget, overrides).
     :param workdir: the cell's folder: checkpoints (model, VecNormalize statistics, replay buffer and the curve so
@@ -179,18 +224,19 @@ def train_learner_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int) 
     :param n_eval: evaluation episodes, on env seeds no training run uses (:mod:`runner.seeds`).
     """
     from sb3_slil.baselines import env_settings, make_learner
-    from sb3_slil.baselines.common import make_env
     from sb3_slil.experts.training import save_replay_buffer
 
     method, kwargs = learner_of(cell)
+    env_kwargs = env_kwargs_of(cell)
     n_envs, normalize = env_settings(method, cell.task, **kwargs)
     sb3_algorithm = _steps_a_vecenv(method)
 
     def open_learner(seed: int, latest: Optional[Path], tensorboard: str):
         if latest is not None:
             learner = reopen_learner(cell, latest, seed, tensorboard)
-        elif sb3_algorithm:
-            learner = make_learner(method, make_env(cell.task, n_envs, normalize, seed),
+        elif sb3_algorithm or env_kwargs:
+            # GAIL takes a VecEnv as well as an env id: with env_kwargs it gets the one built with them
+            learner = make_learner(method, training_env(cell.task, n_envs, normalize, seed, env_kwargs),
                                    n_demonstrations=cell.n_demonstrations, seed=seed, device="cpu",
                                    tensorboard_log=tensorboard, **kwargs)
         else:
