@@ -268,7 +268,7 @@ def test_density_and_pretrained_flows_grids_and_cell_ids_are_stable():
     (["density", "--set", "hiden_dims=[8]"], "a flow cell takes no argument 'hiden_dims'"),
     (["pretrained_flows", "--set", "install=yes"], "install must be false, true or \"overwrite\""),
     (["density", "--only", "task=Hopper"], "no cell left; task values here: Hopper-v4, Walker2d-v4"),
-    (["density", "--only", "colour=red"], "FIELD one of task, method, n_demonstrations, seed"),
+    (["density", "--only", "colour=red"], "FIELD one of task, method, variant, n_demonstrations, seed"),
 ])
 def test_flow_experiments_refuse_bad_input_in_one_line(args, expected, capsys):
     assert sweep.main(args) == 2
