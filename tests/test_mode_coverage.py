@@ -278,3 +278,24 @@ def test_a_tiny_bc_cell_and_the_expert_run_through_the_sweep_and_draw(tmp_path, 
     assert float(expert["scaled_return"]) > 0.9
     assert all((results / name).is_file() for name in (mc.FIGURES["reacher"], mc.FIGURES["emd"]))
     assert "mode_coverage:start" in (results / "RESULTS.md").read_text()
+
+
+def test_mixture_components_reads_weights_and_means_at_the_start_states():
+    """benchmarks/mixture_components.py: weights sorted and summing to 1, one per component; spread from the
+    component means at the reset states of the given seeds."""
+    import numpy as np
+    import torch as th
+
+    import mixture_components
+    from stable_baselines3 import PPO
+    from sb3_slil.slil.policies import MixtureMlpPolicy
+
+    ppo = PPO(MixtureMlpPolicy, mc.REACHER4, policy_kwargs={"n_components": 3, "net_arch": [8]}, seed=0,
+              device="cpu")
+    with th.no_grad():  # make component 0 dominant everywhere: its logit bias far above the others
+        ppo.policy.action_net.logits.bias.copy_(th.tensor([10.0, 0.0, 0.0]))
+    summary = mixture_components.component_summary(ppo, mc.REACHER4, [5, 6, 7])
+    weights = [float(w) for w in summary["weights"].split()]
+    assert summary["states"] == 3 and len(weights) == 3 and weights == sorted(weights, reverse=True)
+    assert np.isclose(sum(weights), 1.0, atol=0.02) and weights[0] > 0.99 and summary["active"] == 1
+    assert summary["spread"] > 0 and summary["std"] == pytest.approx(1.0, abs=0.01)  # log_std_init 0

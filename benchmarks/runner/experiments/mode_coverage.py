@@ -310,28 +310,38 @@ def expert_rows(task: str, seed: int, n_eval: int) -> List[Dict[str, Any]]:
              **{key: round(value, 6) for key, value in references.items()}} for evaluation in EVALUATIONS]
 
 
+def _learner_cell(cell: Cell) -> Cell:
+    """The learner's cell: ``cell`` without the keys this experiment reads itself."""
+    kwargs = {k: v for k, v in cell.kwargs.items() if k not in RUNNER_KEYS}
+    return Cell.make(cell.experiment, cell.task, cell.method, cell.n_demonstrations, cell.seed, cell.timesteps,
+                     kwargs)
+
+
+def trained_learner(cell: Cell, workdir: Path):
+    """A learner cell's trained learner: reopened from its last checkpoint in ``workdir``, or for BC (which a cell
+    does not save: its fit takes seconds) fitted again as ``runner.train.train_bc_cell`` fits it."""
+    from runner.train import last_checkpoint, reopen_learner
+
+    learner_cell = _learner_cell(cell)
+    if cell.method == "bc":
+        from sb3_slil.baselines import make_learner
+
+        return make_learner("bc", cell.task, n_demonstrations=cell.n_demonstrations, seed=cell.seed, device="cpu",
+                            **{"n_epochs": BC_EPOCHS, **learner_cell.kwargs}).learn(0)
+    return reopen_learner(learner_cell, last_checkpoint(workdir), replay_buffer=False)
+
+
 def run(cell: Cell, workdir: Path) -> List[Dict]:
     """Train (through the runner's cell functions) and evaluate one cell; an ``expert`` cell measures the
     expert.  Rows: the learning curve (``evaluation`` "curve"), then one row per evaluation mode."""
-    from runner.train import last_checkpoint, reopen_learner, train_learner_cell
+    from runner.train import train_learner_cell
 
-    kwargs = cell.kwargs
-    n_eval = int(kwargs.pop("eval_episodes", N_EVAL))
+    n_eval = int(cell.kwargs.get("eval_episodes", N_EVAL))
     if cell.method == EXPERT:
         return expert_rows(cell.task, cell.seed, n_eval)
-    # the learner's cell: the same cell without the keys this experiment reads itself
-    learner_cell = Cell.make(cell.experiment, cell.task, cell.method, cell.n_demonstrations, cell.seed,
-                             cell.timesteps, kwargs)
-    if cell.method == "bc":
-        # as runner.train.train_bc_cell builds it (which returns only its deterministic row, not the learner)
-        from sb3_slil.baselines import make_learner
-
-        learner = make_learner("bc", cell.task, n_demonstrations=cell.n_demonstrations, seed=cell.seed,
-                               device="cpu", **{"n_epochs": BC_EPOCHS, **kwargs}).learn(0)
-        curve: List[Dict[str, Any]] = []
-    else:
-        curve = train_learner_cell(learner_cell, workdir, EVAL_EVERY[cell.task], min(CURVE_EVAL, n_eval))
-        learner = reopen_learner(learner_cell, last_checkpoint(workdir), replay_buffer=False)
+    curve = [] if cell.method == "bc" else train_learner_cell(_learner_cell(cell), workdir, EVAL_EVERY[cell.task],
+                                                              min(CURVE_EVAL, n_eval))
+    learner = trained_learner(cell, workdir)
     seeds = evaluation_seeds(cell.seed, n_eval)
     reference = expert_reference(cell.task, cell.seed, n_eval)
     demonstrations = demonstration_summary(cell.task, cell.n_demonstrations)
