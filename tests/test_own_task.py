@@ -295,14 +295,44 @@ def test_evaluate_learner_on_an_unshipped_env_reports_raw_or_reference_scaled_re
     assert scaled["scaled_return"] == pytest.approx((raw["mean_return"] + 1200.0) / 1050.0)
 
 
+# ------------------------------------------------------------------------------------------------ the report
+def test_own_task_table_shows_rows_from_before_bc_only_joined_with_dashes():
+    """``benchmarks/own_task.py``'s RESULTS table: a row on file from before the ``bc_only`` learner joined (no
+    such columns, or empty ones) reads "—" there; a fresh row (numbers, not strings) fills them."""
+    import own_task  # benchmarks/own_task.py (pytest's pythonpath has benchmarks/)
+
+    shared = {"env_id": ENV, "seed": "0", "expert_steps": "10000", "slil_steps": "100000",
+              "expert_return": "-130.5", "expert_std": "86.9", "random_return": "-1187.2",
+              "demonstrations_return": "-155.1",
+              "slil_return": "-188.0", "slil_std": "130.7", "slil_scaled": "0.946", "bc_return": "-1105.5",
+              "bc_scaled": "0.077", "cpu_expert_s": "157.6", "cpu_record_s": "4.8", "cpu_stats_s": "7.3",
+              "cpu_flow_s": "66.1", "cpu_slil_s": "79.0", "cpu_bc_s": "4.4", "package": "bd45be0"}
+    old = {**shared, "learner_seed": "0"}
+    emptied = {**shared, "learner_seed": "1", "bc_only_return": "", "bc_only_std": "", "bc_only_scaled": "",
+               "cpu_bc_only_s": ""}
+    fresh = {**shared, "learner_seed": 2, "slil_scaled": 0.946, "bc_only_return": -187.5, "bc_only_std": 130.1,
+             "bc_only_scaled": 0.93, "cpu_bc_only_s": 47.3, "cpu_slil_s": 63.3}
+    header, rule, *rows = own_task._table([old, emptied, fresh])
+    columns = [c.strip() for c in header.strip("|").split("|")]
+    assert len(rule.strip("|").split("|")) == len(columns)
+    cells = [dict(zip(columns, (c.strip() for c in row.strip("|").split("|")), strict=True)) for row in rows]
+    for row in cells[:2]:
+        assert row["bc_only return"] == row["bc_only scaled"] == row["SLIL − bc_only"] == "—"
+        assert row["SLIL scaled"] == "0.95" and row["CPU s: SLIL, bc_only, BC"] == "79.0, —, 4.4"
+    assert cells[2]["bc_only return"] == "-187.5 ± 130.1" and cells[2]["bc_only scaled"] == "0.93"
+    assert cells[2]["SLIL − bc_only"] == "+0.02" and cells[2]["CPU s: SLIL, bc_only, BC"] == "63.3, 47.3, 4.4"
+
+
 # ------------------------------------------------------------------------------------------- measured (expensive)
 @pytest.mark.expensive
 def test_own_task_slil_reaches_0_9_of_a_user_s_expert_beside_bc(tmp_path):
     """The issue's measured claim, on the README's path: an RL-Zoo SAC expert trained here, 10 demonstrations
     recorded from its zip, a flow fitted by ``flows train --demonstrations``, then SLIL for 100k env steps; scaled
-    by ``experts stats``' expert and random returns, on 50 fresh episodes from env seed 2000.  BC on the same
-    demonstrations is reported beside it, not asserted (measured by ``python benchmarks/own_task.py --learner-seeds
-    0 1 2``: SLIL 0.946, 0.952, 0.943, BC 0.08, 0.27, 0.20).  About 5 CPU minutes (301 s measured), one thread."""
+    by ``experts stats``' expert and random returns, on 50 fresh episodes from env seed 2000.  SLIL's ``bc_only``
+    ablation (the same PPO learner without the density reward) and BC on the same demonstrations are reported
+    beside it, not asserted (measured by ``python benchmarks/own_task.py --learner-seeds 0 1 2``: SLIL 0.946,
+    0.952, 0.943, bc_only 0.946, 0.945, 0.943, BC 0.08, 0.27, 0.20).  About 6 CPU minutes, one thread (301 s
+    measured before bc_only joined; bc_only took 47-63 CPU s a seed in the measurement)."""
     import resource
     import time
 
@@ -314,12 +344,15 @@ def test_own_task_slil_reaches_0_9_of_a_user_s_expert_beside_bc(tmp_path):
 
     start = cpu()
     result = own_task.run(tmp_path / "run", seed=0, learner_seeds=(0,))
-    slil, bc = result["learners"][0]["slil"], result["learners"][0]["bc"]
+    learners = result["learners"][0]
+    slil, bc_only, bc = learners["slil"], learners["bc_only"], learners["bc"]
     print(f"\nown task ({own_task.ENV}): expert {result['expert']['mean']:.1f}, random "
           f"{result['random']['mean']:.1f}; "
-          f"SLIL {slil['scaled_return']:.3f} ({slil['mean_return']:.1f}), BC {bc['scaled_return']:.3f} "
+          f"SLIL {slil['scaled_return']:.3f} ({slil['mean_return']:.1f}), bc_only (SLIL without the density "
+          f"reward) {bc_only['scaled_return']:.3f} ({bc_only['mean_return']:.1f}), BC {bc['scaled_return']:.3f} "
           f"({bc['mean_return']:.1f}); CPU {cpu() - start:.0f} s ({result['cpu_s']}, SLIL {slil['cpu_s']}, "
-          f"BC {bc['cpu_s']})")
+          f"bc_only {bc_only['cpu_s']}, BC {bc['cpu_s']})")
     assert result["expert"]["mean"] > result["random"]["mean"] + 500, result  # an expert worth imitating
     assert slil["scaled_return"] >= 0.9, result
-    assert np.isfinite(bc["scaled_return"])  # measured beside SLIL; the issue asks nothing of it
+    # measured beside SLIL; the issue asks nothing of them
+    assert np.isfinite(bc_only["scaled_return"]) and np.isfinite(bc["scaled_return"])
