@@ -23,7 +23,6 @@ import csv
 from pathlib import Path
 from typing import Any, Dict, List
 
-from runner.cells import Cell
 from runner.experiments import mode_coverage as mc
 
 COLUMNS = ("task", "n_demonstrations", "variant", "seed", "states", "weights", "active", "spread", "std",

@@ -237,9 +237,10 @@ def test_mixture_variants_are_named_by_their_overrides():
     assert mc.variant_of({"method": "slil", "overrides": "{}"}) == "slil"
     assert not {c.id for c in cells} & {c.id for c in mc.grid() if not c.overrides}
     # --only variant= selects by that name: the mixture cells, or the plain method without them
-    assert sweep._select(mc.grid(), ["variant=slil_mixture"], mc.EXPERIMENTS[0]) == [c for c in cells if c.method == "slil"]
-    assert all(not c.overrides for c in sweep._select(mc.grid(), ["variant=slil"], mc.EXPERIMENTS[0]))
-    assert len(sweep._select(mc.grid(), ["method=slil"], mc.EXPERIMENTS[0])) == 12 + 12
+    experiment, slil_cells = mc.EXPERIMENTS[0], [c for c in cells if c.method == "slil"]
+    assert sweep._select(mc.grid(), ["variant=slil_mixture"], experiment) == slil_cells
+    assert all(not c.overrides for c in sweep._select(mc.grid(), ["variant=slil"], experiment))
+    assert len(sweep._select(mc.grid(), ["method=slil"], experiment)) == 12 + 12
 
 
 def test_overrides_the_cell_sets_itself_are_refused():
@@ -285,9 +286,9 @@ def test_mixture_components_reads_weights_and_means_at_the_start_states():
     component means at the reset states of the given seeds."""
     import numpy as np
     import torch as th
+    from stable_baselines3 import PPO
 
     import mixture_components
-    from stable_baselines3 import PPO
     from sb3_slil.slil.policies import MixtureMlpPolicy
 
     ppo = PPO(MixtureMlpPolicy, mc.REACHER4, policy_kwargs={"n_components": 3, "net_arch": [8]}, seed=0,

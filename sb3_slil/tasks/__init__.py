@@ -72,8 +72,8 @@ TASKS: Dict[str, Task] = {
         Task(f"{NAMESPACE}/Reacher1-v0", _reacher_modes(1), "ReacherBulletEnv-v0", n_timesteps=200_000),
         Task(f"{NAMESPACE}/Reacher2-v0", _reacher_modes(2), "ReacherBulletEnv-v0", n_timesteps=200_000),
         Task(f"{NAMESPACE}/Reacher4-v0", _reacher_modes(4), "ReacherBulletEnv-v0", n_timesteps=200_000),
-        # RL-Zoo's 1M steps (seed 0) fell in most episodes (2827 +- 946, 705 steps); so did seeds 1 and 2 and longer
-        # runs (1.5M-2.5M), whose last checkpoints were worse than earlier ones. Seed 4 with the best of its
+        # RL-Zoo's 1M steps (seed 0) fell in most episodes (2827 +- 946, 705 steps); so did seeds 1 and 2 and
+        # longer runs (1.5M-2.5M), whose last checkpoints were worse than earlier ones. Seed 4 with the best of its
         # evaluations every 25k steps (10 episodes) kept the 875k-step policy: 98% of 50 fresh episodes run to the
         # time limit (expert table). The run was stopped at 1.1M once that bar was met.
         Task("Hopper-v4", zoo_hyperparams="Hopper-v4", n_timesteps=1_100_000, expert_select="best"),

@@ -63,9 +63,10 @@ VISITED_SAMPLE = 500
 RUNNER_KEYS = ("eval_episodes",)
 
 #: Mixture-policy variants (issue 29, "a policy that can keep the modes"): name -> (method, overrides), 24 cells
-#: at the end of the grid, after every baseline's (``sb3_slil.slil.mixture.MixtureMlpPolicy``).  A variant is its base method's cell with these overrides
-#: (SLIL's builder pops ``policy``; BC's cell passes its overrides to ``make_learner("bc")``), so it trains and
-#: reopens through the same code; the report names it by :func:`variant_of`.
+#: at the end of the grid, after every baseline's (``sb3_slil.slil.mixture.MixtureMlpPolicy``).  A variant is its
+#: base method's cell with these overrides (SLIL's builder pops ``policy``; BC's cell passes its overrides to
+#: ``make_learner("bc")``), so it trains and reopens through the same code; the report names it by
+#: :func:`variant_of`.
 MIXTURE_VARIANTS = {
     "slil_mixture": ("slil", {"policy": "MixtureMlpPolicy", "policy_kwargs": {"n_components": 4}}),
     "bc_mixture": ("bc", {"policy": "MixtureMlpPolicy", "policy_kwargs": {"n_components": 4}}),
