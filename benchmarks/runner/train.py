@@ -320,11 +320,14 @@ def train_ppo_cell(cell: Cell, workdir: Path, eval_every: int, n_eval: int, poli
 
 def train_bc_cell(cell: Cell, n_eval: int, epochs: int) -> Dict[str, Any]:
     """The library's BC (``make_learner("bc")``: ``imitation`` BC, 70/30 split, best validation epoch) on the
-    cell's demonstrations; one evaluation row (BC steps no env)."""
+    cell's demonstrations, ``cell.kwargs`` its hyperparameters (as ``benchmarks/tune.py``'s BC trial hands them
+    over); one evaluation row (BC steps no env).
+
+    :param epochs: the epochs of a cell whose overrides name none (a tuned entry's ``n_epochs`` wins)."""
     from sb3_slil.baselines import make_learner
 
     learner = make_learner("bc", cell.task, n_demonstrations=cell.n_demonstrations, seed=cell.seed, device="cpu",
-                           n_epochs=epochs, **cell.kwargs).learn(0)
+                           **{"n_epochs": epochs, **cell.kwargs}).learn(0)
     row = _evaluation_row(learner, cell, n_eval, evaluation_env_seeds(cell.seed, n_eval), 0.0)
     del row["train_s"]
     return row
