@@ -13,6 +13,7 @@ import sweep  # benchmarks/sweep.py (pytest's pythonpath has benchmarks/)
 from runner import experiments
 from runner.cells import Cell
 from runner.experiments import imitation_protocol as protocol
+from runner.repository_state import restore_state
 
 #: 2 chunks of 128 env steps, 2 evaluation episodes each, 1 no-termination episode (1000 steps) at the end
 TINY_STEPS, TINY_EVERY, TINY_EVAL, TINY_NOTERM = 256, 128, 2, 1
@@ -196,8 +197,8 @@ def test_a_long_cell_resumes_on_a_fresh_machine_from_its_repository_state(tiny, 
         [{k: v for k, v in r.items() if k not in drop} for r in straight]
     assert json.loads((ModeRun(state_root / name).latest / "curve.json").read_text())[-1]["env_steps"] == 256
     # a cell folder as far along as the state (or with no state at all) keeps its own checkpoint
-    assert not protocol.restore_state(fresh, state_root / name)
-    assert not protocol.restore_state(fresh, tmp_path / "empty")
+    assert not restore_state(fresh, state_root / name)
+    assert not restore_state(fresh, tmp_path / "empty")
 
 
 def _rows(variant_overrides, task, method, seed, values, experiment=protocol.NAME, package="p", n_demos=4,

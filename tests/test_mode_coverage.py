@@ -300,3 +300,17 @@ def test_mixture_components_reads_weights_and_means_at_the_start_states():
     assert summary["states"] == 3 and len(weights) == 3 and weights == sorted(weights, reverse=True)
     assert np.isclose(sum(weights), 1.0, atol=0.02) and weights[0] > 0.99 and summary["active"] == 1
     assert summary["spread"] > 0 and summary["std"] == pytest.approx(1.0, abs=0.01)  # log_std_init 0
+
+
+def test_gail_cells_with_too_few_expert_transitions_get_a_demo_batch_they_hold():
+    """4 Reacher4 demonstrations hold 200 transitions, fewer than GAIL's default demo batch of 512 (the cell
+    failed with that); those cells ask for 128, every other cell keeps the default."""
+    gail = [c for c in mc.grid() if c.method == "gail"]
+    small = [c for c in gail if c.n_demonstrations * mc.horizon(c.task) < mc.GAIL_DEMO_BATCH]
+    assert small and all(c.task == mc.REACHER4 and c.n_demonstrations == 4 for c in small)
+    assert all(c.kwargs == {"demo_batch_size": 128} for c in small)
+    assert all("demo_batch_size" not in c.kwargs for c in gail if c not in small)
+    from sb3_slil.experts.demonstrations import load_demonstrations
+
+    held = sum(len(t.acts) for t in load_demonstrations(mc.REACHER4, n=4))
+    assert 128 <= held < 512

@@ -85,7 +85,8 @@ id>-<package>``) and a rerun resumes there.  That folder is lost with the machin
 longer than a session may last, so a cell longer than :data:`REPOSITORY_STATE_FROM` env steps also copies its
 latest checkpoint (learner zip, VecNormalize statistics, curve: under 0.2 MB) into the repository, under
 ``benchmarks/results/imitation_protocol_state/<cell id>-<package>/`` (:data:`STATE_DIR`), after every
-evaluation, and a rerun on a fresh machine starts from there when its cache has nothing further along.  **Commit
+evaluation, and a rerun on a fresh machine starts from there when its cache has nothing further along
+(:mod:`runner.repository_state`).  **Commit
 that folder before a session ends** (``git add benchmarks/results/imitation_protocol_state`` and commit it with
 a message naming the env steps reached), or the next session starts the cell afresh.  The state is keyed by the
 package version: after a change to ``sb3_slil/`` the cell starts afresh, as every runner cell does.
@@ -233,70 +234,8 @@ def evaluate_no_termination(learner, task: str, n_episodes: int, seed: int,
             "noterm_deterministic": bool(deterministic)}
 
 
-# ------------------------------------------------------------------ the long cell's state in the repository
-def _curve_steps(checkpoint: Optional[Path]) -> int:
-    """Env steps of a checkpoint's last evaluation (-1 for none)."""
-    from runner.train import CURVE
-
-    if checkpoint is None or not (checkpoint / CURVE).is_file() or not (checkpoint / "model.zip").is_file():
-        return -1
-    curve = json.loads((checkpoint / CURVE).read_text())
-    return int(curve[-1]["env_steps"]) if curve else -1
-
-
-def _copy_checkpoint(source: Path, run_dir: Path) -> None:
-    """Copy checkpoint folder ``source`` into the ModeRun folder ``run_dir`` as its latest: to a temporary name
-    (ignored by git), renamed into place, then the ``latest`` pointer replaced and the older ones removed, as
-    ``ModeRun.save_checkpoint`` switches its own, so a kill leaves the previous state whole."""
-    import shutil
-
-    from sb3_slil.common.atomic import write_text_atomic
-
-    run_dir.mkdir(parents=True, exist_ok=True)
-    target = run_dir / source.name
-    staging = run_dir / f"{source.name}.tmp-copy"
-    shutil.rmtree(staging, ignore_errors=True)
-    shutil.copytree(source, staging)
-    if target.exists():
-        shutil.rmtree(target)
-    staging.rename(target)
-    write_text_atomic(run_dir / "latest", target.name)
-    for stale in run_dir.glob("ckpt-*"):
-        if stale != target and stale.is_dir():
-            shutil.rmtree(stale, ignore_errors=True)
-
-
-def restore_state(workdir: Path, state: Path) -> bool:
-    """Start the cell folder from the repository's state when that is further along than the folder's own last
-    checkpoint (a fresh machine has none); True when it did."""
-    from runner.train import checkpoints
-    from sb3_slil.experts.training import ModeRun
-
-    saved = ModeRun(state).latest
-    if _curve_steps(saved) <= _curve_steps(checkpoints(workdir).latest):
-        return False
-    _copy_checkpoint(saved, checkpoints(workdir).directory)
-    return True
-
-
-def save_state(workdir: Path, state: Path) -> None:
-    """Copy the cell folder's latest checkpoint into the repository's state folder."""
-    from runner.train import checkpoints
-
-    latest = checkpoints(workdir).latest
-    if latest is not None and _curve_steps(latest) > _curve_steps(_state_latest(state)):
-        _copy_checkpoint(latest, state)
-
-
-def _state_latest(state: Path) -> Optional[Path]:
-    from sb3_slil.experts.training import ModeRun
-
-    return ModeRun(state).latest
-
-
 def run(cell: Cell, workdir: Path) -> List[Dict]:
-    import dataclasses
-
+    from runner.repository_state import train_keeping_state
     from runner.seeds import evaluation_env_seeds
     from runner.train import last_checkpoint, reopen_learner, train_learner_cell
 
@@ -304,15 +243,7 @@ def run(cell: Cell, workdir: Path) -> List[Dict]:
     name = variant(cell)
     eval_every = CHECK_EVAL_EVERY if name == "published-check" else EVAL_EVERY
     if cell.timesteps > REPOSITORY_STATE_FROM:
-        # the runner's own chunk loop, one evaluation a call, each followed by a copy of the checkpoint into the
-        # repository (the cell folder's name carries the package version the state belongs to)
-        state = STATE_DIR / workdir.name
-        restore_state(workdir, state)
-        target = 0
-        while target < cell.timesteps:
-            target = min(cell.timesteps, target + eval_every)
-            rows = train_learner_cell(dataclasses.replace(cell, timesteps=target), workdir, eval_every, N_EVAL)
-            save_state(workdir, state)
+        rows = train_keeping_state(cell, workdir, eval_every, N_EVAL, STATE_DIR)
     else:
         rows = train_learner_cell(cell, workdir, eval_every, N_EVAL)
     learner = reopen_learner(cell, last_checkpoint(workdir), replay_buffer=False)

@@ -88,10 +88,22 @@ def horizon(task: str) -> int:
     return int(gym.spec(task).max_episode_steps)
 
 
+#: GAIL's default ``demo_batch_size`` (512) needs that many expert transitions; 4 Reacher demonstrations hold
+#: 200, so a GAIL cell with fewer gets the largest power of two they hold (128 for 4 x 50 steps)
+GAIL_DEMO_BATCH = 512
+
+
+def _method_overrides(task: str, method: str, n_demos: int, overrides=None):
+    transitions = n_demos * horizon(task)
+    if method != "gail" or transitions >= GAIL_DEMO_BATCH or "demo_batch_size" in (overrides or {}):
+        return overrides
+    return {**(overrides or {}), "demo_batch_size": 2 ** (transitions.bit_length() - 1)}
+
+
 def _learner_cells(tasks, methods, overrides=None) -> List[Cell]:
     return [Cell.make("mode_coverage", task, method, n_demos, seed, 0 if method == "bc" else timesteps(task),
-                      overrides) for seed in SEEDS for task in tasks for n_demos in DEMONSTRATIONS[task]
-            for method in methods]
+                      _method_overrides(task, method, n_demos, overrides))
+            for seed in SEEDS for task in tasks for n_demos in DEMONSTRATIONS[task] for method in methods]
 
 
 def mixture_cells() -> List[Cell]:

@@ -1,0 +1,402 @@
+"""The stability study (the paper's §5.4; issue 30): three experiments on Walker2d-v4 with 18 demonstrations.
+
+- ``stability_lambda`` (Fig. 11): SLIL with the density-reward gate λ ∈ {1, 2, 3, 5} (``lambda_gate``: the
+  density term is on in the PPO iterations i with i mod λ == 0), seeds 0-2, 500k env steps.  Per λ: the final
+  scaled return, the env steps to first reach 0.8, and the fluctuation (std of the last 5 evaluations within a
+  seed, mean over seeds).
+- ``stability_lr`` (Fig. 12): SLIL and GAIL with the policy's (PPO's) learning rate at {3e-5, 1e-4, 3e-4, 1e-3,
+  3e-3}, seeds 0-2, 500k env steps: final scaled return against learning rate.  GAIL's discriminator keeps its
+  setting's learning rate (``disc_lr``): the paper varies the policy's.
+- ``stability_budget`` (Fig. 13): SLIL and GAIL to 2M env steps, seeds 0-2, curves with the seed spread; its
+  GAIL curve at 1M env steps is the issue's goal (≥ 0.7 scaled return with 18 demonstrations).
+
+Settings.  Each method runs on its tuned setting where one exists — the named entry ``Walker2d-v4-tuned`` of its
+hyperparameters file, written by ``benchmarks/tune.py write`` from its Optuna study (4 demonstrations, 200k
+env steps a trial) — and on ``slil.yml``'s task entry otherwise.  The grid reads the entries when it is built, so
+a cell's overrides are the whole setting and a cell made before an entry existed is another cell (its rows stay,
+named by their setting).  Each row's ``setting`` column names what it ran on.
+
+Shared cells.  A chunk of a runner cell reseeds from the cell seed and chunk index (``runner.train``) and every
+setting's learning rate is a constant, so the first 500k env steps of a 2M ``stability_budget`` cell are those of
+a 500k cell with the same overrides.  The λ and learning-rate grids therefore leave out the value the setting
+itself has (SLIL's λ, each method's learning rate) and their reports read that point from
+``stability_budget.csv``, cut at 500k env steps.
+
+Evaluation as in the comparison: 20 episodes on env seeds no training used, true reward, deterministic policy,
+every 50k env steps; finals are each seed's mean of its last 3 evaluations.  A 2M cell (about 3 CPU-hours for
+GAIL's tuned setting, whose 8-sample PPO minibatches make an env step about 5 ms) outlives a session's machine,
+so it keeps its latest checkpoint in the repository (:mod:`runner.repository_state`), under
+``benchmarks/results/stability_state/``: **commit that folder before a session ends**.
+
+    python benchmarks/sweep.py stability_budget --dry-run
+    python benchmarks/sweep.py stability_budget --only method=gail --workers 1
+    python benchmarks/sweep.py stability_lambda --workers 1
+    python benchmarks/sweep.py stability_lr --only method=slil --workers 1
+    python benchmarks/sweep.py stability_lambda --report-only   # (and the other two)
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Tuple
+
+from runner.cells import Cell
+from runner.experiments import Experiment
+from runner.experiments.comparison import EVAL_EVERY, N_EVAL, TAIL
+
+TASK, N_DEMONSTRATIONS, SEEDS = "Walker2d-v4", 18, (0, 1, 2)
+#: the named hyperparameters entry a method runs on where its file has it (benchmarks/tune.py write)
+ENTRY = "Walker2d-v4-tuned"
+METHODS = ("slil", "gail")
+LAMBDAS = (1, 2, 3, 5)
+LEARNING_RATES = (3e-5, 1e-4, 3e-4, 1e-3, 3e-3)
+SWEEP_TIMESTEPS, LONG_TIMESTEPS = 500_000, 2_000_000
+#: the paper's threshold for "reached": env steps to the first evaluation at or above it
+REACHED = 0.8
+#: evaluations per seed the fluctuation is the std of
+FLUCTUATION_TAIL = 5
+#: the goal the issue sets GAIL: this scaled return by this many env steps (18 demonstrations)
+GAIL_GOAL, GAIL_GOAL_STEPS = 0.7, 1_000_000
+STATE_DIR = Path(__file__).resolve().parents[2] / "results" / "stability_state"
+LAMBDA, LR, BUDGET = "stability_lambda", "stability_lr", "stability_budget"
+#: CPU seconds per env step for --dry-run before cells have finished: SLIL's 500k comparison cells took
+#: 560-1,010 s (about 1.7 ms a step), GAIL's tuned trial 11 of its study 1,045 s for 200k steps (5 ms)
+SECONDS_PER_STEP = {"slil": 1.7e-3, "gail": 5e-3}
+
+
+# ------------------------------------------------------------------------------------------- settings
+def setting(method: str) -> Tuple[str, Dict[str, Any]]:
+    """(name, overrides) of the setting ``method`` runs on: its :data:`ENTRY` where the file has one, else
+    ``slil.yml`` (no overrides: the task's entry as every PPO-based method gets it)."""
+    from sb3_slil.common.errors import SLILInputError
+    from sb3_slil.common.zoo_config import entry_hyperparams
+
+    try:
+        return ENTRY, entry_hyperparams(method, ENTRY)
+    except SLILInputError:
+        return "slil.yml", {}
+
+
+def default_value(key: str) -> Any:
+    """``key`` in the task's ``slil.yml`` entry (what a cell without that override runs with)."""
+    from sb3_slil.common.zoo_config import task_config
+
+    return task_config(TASK).algo_kwargs[key]
+
+
+def effective(overrides: Dict[str, Any], key: str) -> Any:
+    """The value of ``key`` a cell with ``overrides`` trains with."""
+    return overrides[key] if key in overrides else default_value(key)
+
+
+def setting_name(method: str, overrides: Dict[str, Any], swept: Optional[str] = None) -> str:
+    """Which setting a cell's overrides are, the swept key aside: the current entry, ``slil.yml``, or (an entry
+    since rewritten) "an older entry"."""
+    rest = {k: v for k, v in overrides.items() if k != swept}
+    name, current = setting(method)
+    base = {k: v for k, v in current.items() if k != swept}
+    if rest == base:
+        return name
+    return "slil.yml" if not rest else "an older entry"
+
+
+# ------------------------------------------------------------------------------------------------ grids
+def _cell(name: str, method: str, seed: int, timesteps: int, overrides: Dict[str, Any]) -> Cell:
+    return Cell.make(name, TASK, method, N_DEMONSTRATIONS, seed, timesteps, overrides)
+
+
+def budget_grid() -> List[Cell]:
+    # GAIL first: its cells are the longest, so a sweep with two workers runs one beside the SLIL ones
+    return [_cell(BUDGET, method, seed, LONG_TIMESTEPS, setting(method)[1])
+            for seed in SEEDS for method in reversed(METHODS)]
+
+
+def lambda_grid() -> List[Cell]:
+    _, base = setting("slil")
+    own = effective(base, "lambda_gate")
+    return [_cell(LAMBDA, "slil", seed, SWEEP_TIMESTEPS, {**base, "lambda_gate": value})
+            for seed in SEEDS for value in LAMBDAS if value != own]
+
+
+def lr_grid() -> List[Cell]:
+    cells = []
+    for seed in SEEDS:
+        for method in METHODS:
+            _, base = setting(method)
+            own = float(effective(base, "learning_rate"))
+            cells += [_cell(LR, method, seed, SWEEP_TIMESTEPS, {**base, "learning_rate": value})
+                      for value in LEARNING_RATES if value != own]
+    return cells
+
+
+def lambda_variant(cell: Cell) -> str:
+    return f"lambda{effective(cell.kwargs, 'lambda_gate')}"
+
+
+def lr_variant(cell: Cell) -> str:
+    return f"{cell.method}_lr{float(effective(cell.kwargs, 'learning_rate')):g}"
+
+
+def work(cell: Cell) -> float:
+    """A cell's estimated CPU seconds (``seconds_per_step`` is 1)."""
+    return cell.timesteps * SECONDS_PER_STEP.get(cell.method, 2e-3)
+
+
+def run(cell: Cell, workdir: Path) -> List[Dict]:
+    from runner.repository_state import train_keeping_state
+    from runner.train import train_learner_cell
+
+    swept = {LAMBDA: "lambda_gate", LR: "learning_rate"}.get(cell.experiment)
+    if cell.timesteps > SWEEP_TIMESTEPS:
+        rows = train_keeping_state(cell, workdir, EVAL_EVERY, N_EVAL, STATE_DIR)
+    else:
+        rows = train_learner_cell(cell, workdir, EVAL_EVERY, N_EVAL)
+    name = setting_name(cell.method, cell.kwargs, swept)
+    return [{**row, "setting": name} for row in rows]
+
+
+def check_override(key, value) -> None:
+    raise ValueError(f"the stability study runs each method's setting ({ENTRY} or slil.yml) with its own sweep; "
+                     f"it takes no --set (got {key!r})")
+
+
+# ---------------------------------------------------------------------------------------------- reports
+def _cells(rows: List[Dict[str, str]], up_to: Optional[int] = None) -> Dict[tuple, List[Dict[str, str]]]:
+    """(method, package, seed, overrides JSON) -> that cell's rows by env steps, cut at ``up_to`` env steps."""
+    cells: Dict[tuple, List[Dict[str, str]]] = {}
+    for row in rows:
+        if not row.get("cell_id") or (up_to is not None and int(row["env_steps"]) > up_to):
+            continue
+        cells.setdefault((row["method"], row["package"], row["seed"], row.get("overrides") or "{}"),
+                         []).append(row)
+    return {key: sorted(group, key=lambda r: int(r["env_steps"])) for key, group in cells.items()}
+
+
+def seed_summary(curve: List[Dict[str, str]]) -> Dict[str, Any]:
+    """One seed's numbers: final (mean of the last :data:`TAIL` evaluations), env steps to first reach
+    :data:`REACHED` (None: never), fluctuation (std of the last :data:`FLUCTUATION_TAIL` evaluations)."""
+    import numpy as np
+
+    from runner.reporting import last_evaluations
+
+    values = [float(r["scaled_return"]) for r in curve]
+    reached = next((int(r["env_steps"]) for r in curve if float(r["scaled_return"]) >= REACHED), None)
+    return {"final": float(np.mean([float(r["scaled_return"])
+                                    for r in last_evaluations(curve, TAIL, EVAL_EVERY // 2)])),
+            "reached": reached, "fluctuation": float(np.std(values[-FLUCTUATION_TAIL:])),
+            "env_steps": int(curve[-1]["env_steps"])}
+
+
+def _read(results_dir: Path, name: str) -> List[Dict[str, str]]:
+    from runner.reporting import read_rows
+
+    return [r for r in read_rows(Path(results_dir) / f"{name}.csv")
+            if r.get("cell_id") and r.get("experiment", name) == name]
+
+
+def swept_points(rows: List[Dict[str, str]], budget_rows: List[Dict[str, str]], swept: str,
+                 methods=METHODS) -> Dict[tuple, Dict[str, Any]]:
+    """(method, swept value, setting, package) -> {"seeds": [seed_summary...], "curves": {seed: rows}}: the
+    sweep's own cells and the ``stability_budget`` cells cut at :data:`SWEEP_TIMESTEPS` (the setting's own
+    value).  A cell cut short of the budget (still running) is left out."""
+    points: Dict[tuple, Dict[str, Any]] = {}
+    for source in (rows, budget_rows):
+        for (method, package, seed, overrides), curve in _cells(source, SWEEP_TIMESTEPS).items():
+            if method not in methods or int(curve[-1]["env_steps"]) < SWEEP_TIMESTEPS - EVAL_EVERY // 2:
+                continue
+            kwargs = json.loads(overrides)
+            value = effective(kwargs, swept)
+            key = (method, float(value), setting_name(method, kwargs, swept), package)
+            entry = points.setdefault(key, {"seeds": [], "curves": {}})
+            entry["seeds"].append({"seed": int(seed), **seed_summary(curve)})
+            entry["curves"][seed] = curve
+    return points
+
+
+def _reached_text(seeds: List[Dict[str, Any]]) -> str:
+    import numpy as np
+
+    steps = [s["reached"] for s in seeds if s["reached"] is not None]
+    if not steps:
+        return f"never (0/{len(seeds)})"
+    text = f"{np.mean(steps) / 1000:,.0f}k"
+    return text if len(steps) == len(seeds) else f"{text} ({len(steps)}/{len(seeds)} seeds; others never)"
+
+
+def _as_curve_rows(points: Dict[tuple, Dict[str, Any]], label) -> List[Dict[str, str]]:
+    """The points' curves as rows whose ``method`` is ``label(key)``, for :func:`runner.reporting.plot_curves`."""
+    out = []
+    for key, entry in points.items():
+        for curve in entry["curves"].values():
+            out += [{**r, "method": label(key), "package": "drawn"} for r in curve]
+    return out
+
+
+def lambda_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
+    from runner.reporting import mean_std, plot_curves, write_section
+
+    results_dir = Path(results_dir)
+    rows = [r for r in rows if r.get("cell_id") and r.get("experiment", LAMBDA) == LAMBDA]
+    points = swept_points(rows, _read(results_dir, BUDGET), "lambda_gate", methods=("slil",))
+    newest = _newest_setting(points)
+    lines = [f"![SLIL with several lambda]({LAMBDA}.png)", ""] if points else []
+    lines += [f"SLIL on {TASK}, {N_DEMONSTRATIONS} demonstrations, {SWEEP_TIMESTEPS:,} env steps, "
+              f"density-reward gate λ (`lambda_gate`). Final: per seed the mean of its last {TAIL} evaluations "
+              f"({N_EVAL} episodes each, env seeds no training used, true reward, deterministic policy), mean ± "
+              f"std over seeds. Reached {REACHED}: env steps of the first evaluation at or above it, mean over "
+              f"the seeds that did. Fluctuation: std of a seed's last {FLUCTUATION_TAIL} evaluations, mean ± std "
+              "over seeds. The setting's own λ comes from the `stability_budget` cells, cut at "
+              f"{SWEEP_TIMESTEPS:,} env steps.", "",
+              "| λ | setting | package | seeds | final scaled return | reached 0.8 at | fluctuation |",
+              "|---:|---|---|---|---:|---:|---:|"]
+    for (_, value, name, package), entry in sorted(points.items(), key=lambda kv: (kv[0][1], kv[0][2:])):
+        seeds = entry["seeds"]
+        lines.append(f"| {value:g} | {name} | `{package}` | "
+                     f"{', '.join(str(s['seed']) for s in sorted(seeds, key=lambda s: s['seed']))} | "
+                     f"{mean_std(s['final'] for s in seeds)} | {_reached_text(seeds)} | "
+                     f"{mean_std((s['fluctuation'] for s in seeds), digits=3)} |")
+    if not points:
+        lines.append("| — | not run yet | | | | | |")
+    drawn = {key: entry for key, entry in points.items() if key[2:] == newest.get(key[0])}
+    labels = sorted({f"λ={key[1]:g}" for key in drawn}, key=lambda s: float(s[2:]))
+    plot_curves(_as_curve_rows(drawn, lambda key: f"λ={key[1]:g}"), results_dir / f"{LAMBDA}.png", [TASK], labels,
+                panel_title=lambda task, n: f"SLIL, {task}, {n} demonstrations, by λ")
+    write_section(LAMBDA, "Stability: SLIL's λ (Fig. 11; issue 30)", lines + _settings_lines(),
+                  path=results_dir / "RESULTS.md")
+
+
+def _newest_setting(points: Dict[tuple, Dict[str, Any]]) -> Dict[str, tuple]:
+    """method -> the (setting, package) its plot draws: the current setting's cells, their latest package."""
+    best: Dict[str, tuple] = {}
+    for (method, _, name, package), entry in points.items():
+        date = max(r["date"] for curve in entry["curves"].values() for r in curve)
+        rank = (name == setting(method)[0], date)
+        if method not in best or rank > best[method][0]:
+            best[method] = (rank, (name, package))
+    return {method: pick for method, (_, pick) in best.items()}
+
+
+def _settings_lines() -> List[str]:
+    lines = ["", "Settings (what a new cell runs on):"]
+    for method in METHODS:
+        name, overrides = setting(method)
+        shown = json.dumps(overrides, sort_keys=True) if overrides else "the task's slil.yml entry"
+        lines.append(f"- {method}: {name}: {shown}")
+    return lines
+
+
+def lr_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from runner.reporting import mean_std, write_section
+
+    results_dir = Path(results_dir)
+    rows = [r for r in rows if r.get("cell_id") and r.get("experiment", LR) == LR]
+    points = swept_points(rows, _read(results_dir, BUDGET), "learning_rate")
+    newest = _newest_setting(points)
+    lines = [f"![final scaled return against learning rate]({LR}.png)", "",
+             f"SLIL and GAIL on {TASK}, {N_DEMONSTRATIONS} demonstrations, {SWEEP_TIMESTEPS:,} env steps, "
+             "the policy's (PPO's) learning rate swept (GAIL's discriminator keeps its setting's). Final: per "
+             f"seed the mean of its last {TAIL} evaluations ({N_EVAL} episodes each, env seeds no training used, "
+             "true reward, deterministic policy), mean ± std over seeds. The setting's own learning rate comes "
+             f"from the `stability_budget` cells, cut at {SWEEP_TIMESTEPS:,} env steps.", "",
+             "| method | learning rate | setting | package | seeds | final scaled return | reached 0.8 at |",
+             "|---|---:|---|---|---|---:|---:|"]
+    for (method, value, name, package), entry in sorted(points.items()):
+        seeds = entry["seeds"]
+        lines.append(f"| {method} | {value:g} | {name} | `{package}` | "
+                     f"{', '.join(str(s['seed']) for s in sorted(seeds, key=lambda s: s['seed']))} | "
+                     f"{mean_std(s['final'] for s in seeds)} | {_reached_text(seeds)} |")
+    if not points:
+        lines.append("| — | — | not run yet | | | | |")
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for color, method in enumerate(METHODS):
+        drawn = sorted((key[1], entry) for key, entry in points.items()
+                       if key[0] == method and key[2:] == newest.get(method))
+        if not drawn:
+            continue
+        finals = [[s["final"] for s in entry["seeds"]] for _, entry in drawn]
+        ax.errorbar([v for v, _ in drawn], [np.mean(f) for f in finals], yerr=[np.std(f) for f in finals],
+                    color=f"C{color}", marker="o", capsize=3,
+                    label=f"{method} ({newest[method][0]}, package {newest[method][1]})")
+    ax.set_xscale("log")
+    ax.axhline(1.0, color="gray", lw=0.8, ls="--")
+    ax.axhline(0.0, color="gray", lw=0.8, ls=":")
+    ax.set_xlabel("policy learning rate")
+    ax.set_ylabel(f"final scaled return at {SWEEP_TIMESTEPS // 1000}k env steps")
+    ax.set_title(f"{TASK}, {N_DEMONSTRATIONS} demonstrations: mean ± std over seeds", fontsize=9)
+    if newest:
+        ax.legend(fontsize=7)
+    else:
+        ax.text(0.5, 0.5, "no finished cells yet", ha="center", va="center", transform=ax.transAxes)
+    fig.tight_layout()
+    fig.savefig(results_dir / f"{LR}.png", dpi=110)
+    plt.close(fig)
+    write_section(LR, "Stability: the learning rate (Fig. 12; issue 30)", lines + _settings_lines(),
+                  path=results_dir / "RESULTS.md")
+
+
+def at_steps(curve: List[Dict[str, str]], steps: int) -> Optional[float]:
+    """The scaled return of a curve's evaluation nearest ``steps`` env steps (within half an evaluation), or
+    None when the curve has none there."""
+    near = [r for r in curve if abs(int(r["env_steps"]) - steps) <= EVAL_EVERY // 2]
+    return float(near[-1]["scaled_return"]) if near else None
+
+
+def budget_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
+    import numpy as np
+
+    from runner.reporting import mean_std, plot_curves, write_section
+
+    results_dir = Path(results_dir)
+    rows = [r for r in rows if r.get("cell_id") and r.get("experiment", BUDGET) == BUDGET]
+    lines = [f"![SLIL and GAIL to {LONG_TIMESTEPS // 1_000_000}M env steps]({BUDGET}.png)", ""] if rows else []
+    lines += [f"SLIL and GAIL on {TASK}, {N_DEMONSTRATIONS} demonstrations, to {LONG_TIMESTEPS:,} env steps "
+             f"(evaluations: {N_EVAL} episodes every {EVAL_EVERY:,} env steps, env seeds no training used, true "
+             "reward, deterministic policy; scaled return, expert 1, random 0). Per seed: the evaluation at 500k "
+             f"and at 1M env steps, the final (mean of the last {TAIL}), the env steps to first reach {REACHED}, "
+             f"and the fluctuation (std of the last {FLUCTUATION_TAIL}); mean ± std over seeds. The issue's goal "
+             f"for GAIL: ≥ {GAIL_GOAL} by {GAIL_GOAL_STEPS:,} env steps (mean over 3 seeds).", "",
+             "| method | setting | package | seeds | env steps (min) | at 500k | at 1M | final | reached 0.8 at | "
+             "fluctuation |", "|---|---|---|---|---:|---:|---:|---:|---:|---:|"]
+    groups: Dict[tuple, List] = {}
+    for (method, package, seed, overrides), curve in _cells(rows).items():
+        name = setting_name(method, json.loads(overrides))
+        groups.setdefault((method, name, package), []).append((seed, curve))
+    for (method, name, package), members in sorted(groups.items()):
+        seeds = [{"seed": int(seed), **seed_summary(curve)} for seed, curve in members]
+        at = {s: [v for v in (at_steps(c, s) for _, c in members) if v is not None]
+              for s in (SWEEP_TIMESTEPS, GAIL_GOAL_STEPS)}
+        lines.append(f"| {method} | {name} | `{package}` | {', '.join(sorted(seed for seed, _ in members))} | "
+                     f"{min(s['env_steps'] for s in seeds):,} | {mean_std(at[SWEEP_TIMESTEPS])} | "
+                     f"{mean_std(at[GAIL_GOAL_STEPS])} | {mean_std(s['final'] for s in seeds)} | "
+                     f"{_reached_text(seeds)} | {mean_std((s['fluctuation'] for s in seeds), digits=3)} |")
+        if method == "gail" and len(at[GAIL_GOAL_STEPS]) == len(SEEDS):
+            met = np.mean(at[GAIL_GOAL_STEPS]) >= GAIL_GOAL
+            lines.append(f"| | GAIL's goal ({name}) | | | | | {'met' if met else 'not met'} | | | |")
+    if not groups:
+        lines.append("| — | not run yet | | | | | | | | |")
+    # the curves of each method's current setting (cells of other settings stay in the table)
+    current = [r for r in rows if setting_name(r["method"], json.loads(r.get("overrides") or "{}"))
+               == setting(r["method"])[0]]
+    plot_curves(current, results_dir / f"{BUDGET}.png", [TASK], METHODS,
+                panel_title=lambda task, n: f"{task}, {n} demonstrations, each method on its setting")
+    write_section(BUDGET, f"Stability: SLIL and GAIL to {LONG_TIMESTEPS // 1_000_000}M env steps (Fig. 13; "
+                  "issue 30)", lines + _settings_lines(), path=results_dir / "RESULTS.md")
+
+
+EXPERIMENTS = [
+    Experiment(LAMBDA, lambda_grid, run, lambda_report, check_override, seconds_per_step=1.0,
+               description=f"SLIL with lambda in {LAMBDAS} on {TASK}, {N_DEMONSTRATIONS} demonstrations (Fig. 11)",
+               budget=work, variant=lambda_variant),
+    Experiment(LR, lr_grid, run, lr_report, check_override, seconds_per_step=1.0,
+               description=f"SLIL and GAIL across policy learning rates on {TASK} (Fig. 12)",
+               budget=work, variant=lr_variant),
+    Experiment(BUDGET, budget_grid, run, budget_report, check_override, seconds_per_step=1.0,
+               description=f"SLIL and GAIL to {LONG_TIMESTEPS:,} env steps on {TASK} (Fig. 13)", budget=work),
+]

@@ -1,0 +1,173 @@
+"""The stability study (issue 30, the paper's Fig. 11-13): the three grids on each method's setting (a tuned
+entry where one exists) leaving out the value the long cells already give, a tiny cell of each kind through the
+real path (the long one keeping its state in the repository folder), and the three reports from hand-made rows."""
+
+import csv
+import json
+
+import pytest
+
+import sweep  # benchmarks/sweep.py (pytest's pythonpath has benchmarks/)
+from runner.cells import Cell
+from runner.experiments import stability
+
+TUNED = {"slil": {"learning_rate": 1e-4, "lambda_gate": 3, "n_steps": 256},
+         "gail": {"learning_rate": 3e-4, "disc_lr": 1e-4}}
+
+
+@pytest.fixture
+def tuned(monkeypatch):
+    """Both methods with a tuned entry (SLIL's λ 3 and learning rate 1e-4; GAIL's learning rate 3e-4)."""
+    monkeypatch.setattr(stability, "setting", lambda method: (stability.ENTRY, dict(TUNED[method])))
+
+
+def test_grids_default_to_slil_yml_and_leave_out_the_values_the_long_cells_have(monkeypatch):
+    monkeypatch.setattr(stability, "setting", lambda method: ("slil.yml", {}))
+    budget = stability.budget_grid()
+    assert [(c.method, c.seed, c.timesteps, c.n_demonstrations) for c in budget] == [
+        (m, s, 2_000_000, 18) for s in (0, 1, 2) for m in ("gail", "slil")]
+    assert all(c.overrides == () and c.task == "Walker2d-v4" for c in budget)
+    lambdas = stability.lambda_grid()
+    assert sorted({dict(c.overrides)["lambda_gate"] for c in lambdas}) == [1, 3, 5]  # slil.yml's λ is 2
+    assert len(lambdas) == 9 and {c.timesteps for c in lambdas} == {500_000}
+    rates = stability.lr_grid()
+    for method in ("slil", "gail"):  # slil.yml's 3e-4 is the long cells'
+        assert sorted(dict(c.overrides)["learning_rate"] for c in rates if c.method == method) == \
+            sorted([3e-5, 1e-4, 1e-3, 3e-3] * 3)
+    assert len({c.id for c in budget + lambdas + rates}) == 6 + 9 + 24
+
+
+def test_grids_run_on_the_tuned_entry_where_there_is_one(tuned):
+    budget = stability.budget_grid()
+    assert {c.method: c.kwargs for c in budget} == TUNED
+    lambdas = stability.lambda_grid()
+    assert sorted({c.kwargs["lambda_gate"] for c in lambdas}) == [1, 2, 5]  # the entry's λ is 3
+    assert all({k: v for k, v in c.kwargs.items() if k != "lambda_gate"} == {"learning_rate": 1e-4, "n_steps": 256}
+               for c in lambdas)
+    rates = {(c.method, c.kwargs["learning_rate"]) for c in stability.lr_grid()}
+    assert ("slil", 1e-4) not in rates and ("slil", 3e-4) in rates
+    assert ("gail", 3e-4) not in rates and ("gail", 1e-4) in rates
+    assert {stability.lr_variant(c) for c in stability.lr_grid() if c.method == "gail"} == {
+        "gail_lr3e-05", "gail_lr0.0001", "gail_lr0.001", "gail_lr0.003"}
+    assert {stability.lambda_variant(c) for c in lambdas} == {"lambda1", "lambda2", "lambda5"}
+
+
+def test_setting_reads_the_named_entry_and_falls_back_to_slil_yml(monkeypatch, tmp_path):
+    from sb3_slil.common import zoo_config
+
+    path = tmp_path / "gail.yml"
+    path.write_text("Walker2d-v4-tuned:\n  learning_rate: 0.001\n  n_timesteps: 100\n")
+    real = zoo_config.hyperparams_file
+    monkeypatch.setattr(zoo_config, "hyperparams_file",
+                        lambda method: path if method == "gail" else tmp_path / "none.yml")
+    assert stability.setting("gail") == (stability.ENTRY, {"learning_rate": 0.001})
+    assert stability.setting("slil") == ("slil.yml", {})
+    assert stability.setting_name("gail", {"learning_rate": 3e-3}, swept="learning_rate") == stability.ENTRY
+    assert stability.setting_name("gail", {}) == "slil.yml"
+    assert stability.setting_name("gail", {"learning_rate": 5e-4}) == "an older entry"
+    monkeypatch.setattr(zoo_config, "hyperparams_file", real)
+
+
+def test_dry_run_lists_each_grid(capsys, monkeypatch):
+    monkeypatch.setattr(stability, "setting", lambda method: ("slil.yml", {}))
+    for name, count in ((stability.BUDGET, 6), (stability.LAMBDA, 9), (stability.LR, 24)):
+        assert sweep.main([name, "--dry-run"]) == 0
+        out = capsys.readouterr().out
+        assert f"{count} cells: " in out
+
+
+#: 2 chunks of 32 env steps, 2 evaluation episodes each, on Hopper (its random episodes are short)
+TINY = {"n_steps": 32, "batch_size": 32, "n_epochs": 1, "policy_kwargs": {"net_arch": [8]}, "bc_batch_size": 32}
+
+
+def test_a_tiny_long_cell_runs_through_the_real_path_and_keeps_its_state(monkeypatch, tmp_path):
+    """A cell longer than the sweeps' budget trains through ``train_keeping_state``: the rows of every
+    evaluation, each named by its setting, and the latest checkpoint in the state folder after the last one."""
+    from sb3_slil.experts.training import ModeRun
+
+    monkeypatch.setattr(stability, "EVAL_EVERY", 32)
+    monkeypatch.setattr(stability, "N_EVAL", 2)
+    monkeypatch.setattr(stability, "STATE_DIR", tmp_path / "state")
+    monkeypatch.setattr(stability, "SWEEP_TIMESTEPS", 32)
+    monkeypatch.setattr(stability, "setting", lambda method: ("tiny", dict(TINY)))
+    cell = Cell.make(stability.BUDGET, "Hopper-v4", "slil", None, 0, 64, {**TINY, "lambda_gate": 1})
+    rows = stability.run(cell, tmp_path / "cache" / "cell-pkg")
+    assert [r["env_steps"] for r in rows] == [32, 64]
+    assert {r["setting"] for r in rows} == {"an older entry"}  # λ is not swept in stability_budget
+    saved = ModeRun(tmp_path / "state" / "cell-pkg").latest
+    assert json.loads((saved / "curve.json").read_text())[-1]["env_steps"] == 64
+
+
+def _rows(experiment, method, seed, values, overrides=None, package="p", every=50_000):
+    cell = Cell.make(experiment, "Walker2d-v4", method, 18, seed, every * len(values), overrides or {})
+    return [{**cell.columns(), "package": package, "date": f"2026-12-20T10:00:{seed:02d}",
+             "env_steps": str(every * (i + 1)), "scaled_return": str(v), "mean_return": str(v * 5000),
+             "mean_length": "900", "eval_episodes": "20", "std_return": "1"} for i, v in enumerate(values)]
+
+
+def _write(path, rows):
+    fields = sorted({k for r in rows for k in r})
+    with open(path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def test_seed_summary_final_reached_and_fluctuation():
+    curve = [{"env_steps": str(50_000 * (i + 1)), "scaled_return": str(v)}
+             for i, v in enumerate([0.1, 0.5, 0.85, 0.7, 0.9, 0.8, 0.9, 1.0])]
+    summary = stability.seed_summary(curve)
+    assert summary["final"] == pytest.approx((0.8 + 0.9 + 1.0) / 3)
+    assert summary["reached"] == 150_000
+    assert summary["fluctuation"] == pytest.approx(float(__import__("numpy").std([0.7, 0.9, 0.8, 0.9, 1.0])))
+    assert stability.seed_summary(curve[:2])["reached"] is None
+
+
+def test_lambda_report_takes_the_settings_own_lambda_from_the_long_cells_cut_at_the_budget(monkeypatch, tmp_path):
+    monkeypatch.setattr(stability, "setting", lambda method: ("slil.yml", {}))
+    ten = [0.5] * 10
+    lam = (_rows(stability.LAMBDA, "slil", 0, ten, {"lambda_gate": 1})
+           + _rows(stability.LAMBDA, "slil", 1, [0.2] * 10, {"lambda_gate": 1})
+           + _rows(stability.LAMBDA, "slil", 0, [0.9] * 5, {"lambda_gate": 5}))  # cut short: still running
+    # a 2M cell at slil.yml's λ 2: 0.6 to 500k, 1.0 after it (which the 500k point must not see)
+    long = _rows(stability.BUDGET, "slil", 0, [0.6] * 10 + [1.0] * 30)
+    _write(tmp_path / f"{stability.LAMBDA}.csv", lam)
+    _write(tmp_path / f"{stability.BUDGET}.csv", long)
+    assert sweep.main([stability.LAMBDA, "--report-only", "--results-dir", str(tmp_path)]) == 0
+    text = (tmp_path / "RESULTS.md").read_text()
+    table = [line for line in text.splitlines() if line.startswith("| 1 |") or line.startswith("| 2 |")
+             or line.startswith("| 5 |")]
+    assert table == ["| 1 | slil.yml | `p` | 0, 1 | 0.35 ± 0.15 | never (0/2) | 0.000 ± 0.000 |",
+                     "| 2 | slil.yml | `p` | 0 | 0.60 | never (0/1) | 0.000 |"]
+    assert (tmp_path / f"{stability.LAMBDA}.png").is_file()
+
+
+def test_lr_report_and_budget_report(monkeypatch, tmp_path):
+    monkeypatch.setattr(stability, "setting", lambda method: ("slil.yml", {}))
+    lr = (_rows(stability.LR, "gail", 0, [0.1] * 10, {"learning_rate": 1e-3})
+          + _rows(stability.LR, "slil", 0, [0.9] * 10, {"learning_rate": 1e-3}))
+    long = []
+    for seed, gail in enumerate([0.5, 0.7, 0.9]):
+        long += _rows(stability.BUDGET, "gail", seed, [0.1] * 19 + [gail] * 21)
+        long += _rows(stability.BUDGET, "slil", seed, [0.85] * 40)
+    _write(tmp_path / f"{stability.LR}.csv", lr)
+    _write(tmp_path / f"{stability.BUDGET}.csv", long)
+    assert sweep.main([stability.LR, "--report-only", "--results-dir", str(tmp_path)]) == 0
+    assert sweep.main([stability.BUDGET, "--report-only", "--results-dir", str(tmp_path)]) == 0
+    text = (tmp_path / "RESULTS.md").read_text()
+    assert "| gail | 0.001 | slil.yml | `p` | 0 | 0.10 | never (0/1) |" in text
+    assert "| gail | 0.0003 | slil.yml | `p` | 0, 1, 2 | 0.10 ± 0.00 | never (0/3) |" in text
+    assert "| slil | 0.0003 | slil.yml | `p` | 0, 1, 2 | 0.85 ± 0.00 | 50k |" in text
+    gail = next(line for line in text.splitlines() if line.startswith("| gail | slil.yml |"))
+    # at 1M (the 20th evaluation) the seeds are at 0.5, 0.7, 0.9: mean 0.70, the goal met
+    assert gail.startswith("| gail | slil.yml | `p` | 0, 1, 2 | 2,000,000 | 0.10 ± 0.00 | 0.70 ± 0.16 | "
+                           "0.70 ± 0.16 |")
+    assert "| | GAIL's goal (slil.yml) | | | | | met |" in text
+    for name in (stability.LR, stability.BUDGET):
+        assert (tmp_path / f"{name}.png").is_file()
+
+
+def test_reports_say_not_run_yet_without_rows(tmp_path):
+    for name in (stability.LAMBDA, stability.LR, stability.BUDGET):
+        assert sweep.main([name, "--report-only", "--results-dir", str(tmp_path)]) == 0
+    assert (tmp_path / "RESULTS.md").read_text().count("not run yet") == 3
