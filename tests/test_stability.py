@@ -3,6 +3,7 @@ entry where one exists) leaving out the value the long cells already give, a tin
 real path (the long one keeping its state in the repository folder), and the three reports from hand-made rows."""
 
 import csv
+import dataclasses
 import json
 
 import pytest
@@ -96,12 +97,24 @@ def test_a_tiny_long_cell_runs_through_the_real_path_and_keeps_its_state(monkeyp
     assert {r["setting"] for r in rows} == {"an older entry"}  # λ is not swept in stability_budget
     saved = ModeRun(tmp_path / "state" / "cell-pkg").latest
     assert json.loads((saved / "curve.json").read_text())[-1]["env_steps"] == 64
+    # what the sweeps' reports rely on: a shorter cell with the same overrides is the long one's beginning
+    from runner.train import train_learner_cell
+
+    short = train_learner_cell(dataclasses.replace(cell, timesteps=32), tmp_path / "short", 32, 2)
+    drop = {"train_s"}
+    assert [{k: v for k, v in r.items() if k not in drop} for r in short] == \
+        [{k: v for k, v in r.items() if k not in drop | {"setting"}} for r in rows[:1]]
 
 
-def _rows(experiment, method, seed, values, overrides=None, package="p", every=50_000):
-    cell = Cell.make(experiment, "Walker2d-v4", method, 18, seed, every * len(values), overrides or {})
+def _rows(experiment, method, seed, values, overrides=None, package="p", rollout=512):
+    """A cell's curve as the learners make it: each evaluation at the end of the first rollout past its 50k
+    target (SLIL's 512-step rollouts: 50,176, ..., 500,224; GAIL's tuned 16,384-step rounds: 65,536, 114,688,
+    ..., 507,904, 1,015,808 at 1M)."""
+    timesteps = 50_000 * len(values)
+    cell = Cell.make(experiment, "Walker2d-v4", method, 18, seed, timesteps, overrides or {})
     return [{**cell.columns(), "package": package, "date": f"2026-12-20T10:00:{seed:02d}",
-             "env_steps": str(every * (i + 1)), "scaled_return": str(v), "mean_return": str(v * 5000),
+             "env_steps": str(-(-50_000 * (i + 1) // rollout) * rollout), "scaled_return": str(v),
+             "mean_return": str(v * 5000),
              "mean_length": "900", "eval_episodes": "20", "std_return": "1"} for i, v in enumerate(values)]
 
 
@@ -144,11 +157,11 @@ def test_lambda_report_takes_the_settings_own_lambda_from_the_long_cells_cut_at_
 
 def test_lr_report_and_budget_report(monkeypatch, tmp_path):
     monkeypatch.setattr(stability, "setting", lambda method: ("slil.yml", {}))
-    lr = (_rows(stability.LR, "gail", 0, [0.1] * 10, {"learning_rate": 1e-3})
+    lr = (_rows(stability.LR, "gail", 0, [0.1] * 10, {"learning_rate": 1e-3}, rollout=16_384)
           + _rows(stability.LR, "slil", 0, [0.9] * 10, {"learning_rate": 1e-3}))
     long = []
     for seed, gail in enumerate([0.5, 0.7, 0.9]):
-        long += _rows(stability.BUDGET, "gail", seed, [0.1] * 19 + [gail] * 21)
+        long += _rows(stability.BUDGET, "gail", seed, [0.1] * 19 + [gail] * 21, rollout=16_384)
         long += _rows(stability.BUDGET, "slil", seed, [0.85] * 40)
     _write(tmp_path / f"{stability.LR}.csv", lr)
     _write(tmp_path / f"{stability.BUDGET}.csv", long)
@@ -159,8 +172,8 @@ def test_lr_report_and_budget_report(monkeypatch, tmp_path):
     assert "| gail | 0.0003 | slil.yml | `p` | 0, 1, 2 | 0.10 ± 0.00 | never (0/3) |" in text
     assert "| slil | 0.0003 | slil.yml | `p` | 0, 1, 2 | 0.85 ± 0.00 | 50k |" in text
     gail = next(line for line in text.splitlines() if line.startswith("| gail | slil.yml |"))
-    # at 1M (the 20th evaluation) the seeds are at 0.5, 0.7, 0.9: mean 0.70, the goal met
-    assert gail.startswith("| gail | slil.yml | `p` | 0, 1, 2 | 2,000,000 | 0.10 ± 0.00 | 0.70 ± 0.16 | "
+    # at 1M (the 20th evaluation, at 1,015,808) the seeds are at 0.5, 0.7, 0.9: mean 0.70, the goal met
+    assert gail.startswith("| gail | slil.yml | `p` | 0, 1, 2 | 2,015,232 | 0.10 ± 0.00 | 0.70 ± 0.16 | "
                            "0.70 ± 0.16 |")
     assert "| | GAIL's goal (slil.yml) | | | | | met |" in text
     for name in (stability.LR, stability.BUDGET):

@@ -709,3 +709,20 @@ def test_a_flow_cell_killed_in_its_fit_resumes_the_fit(tmp_path, kill_at):
     assert info["fit_resumed_at"] == 5 and flow.training_summary["iterations"] == 15
     assert info["train_wall_s"] >= flow.training_summary["earlier_attempts_s"] > 0
     assert not (tmp_path / FIT_CHECKPOINT).exists()
+
+
+def test_cost_lines_set_each_tasks_finished_cells_against_the_constant_estimate():
+    """Per task: distinct finished cells (a cell's rows counted once, a lost worker's NaN left out), the
+    estimate ``work × seconds_per_step`` and the wall seconds they took."""
+    from runner.experiments import Experiment
+    from runner.reporting import cost_lines
+
+    experiment = Experiment("costs", lambda: [], lambda cell, workdir: [], seconds_per_step=1e-3)
+    rows = []
+    for seed, wall in ((0, 3600.0), (1, 1800.0)):
+        cell = Cell.make("costs", "Hopper-v4", "slil", 4, seed, 1_800_000)  # estimated 1,800 s each
+        rows += [{**cell.columns(), "package": "p", "wall_s": str(wall), "env_steps": str(s)} for s in (1, 2)]
+    lost = Cell.make("costs", "Walker2d-v4", "slil", 4, 0, 1_000_000)
+    rows.append({**lost.columns(), "package": "p", "wall_s": "nan", "env_steps": "0"})
+    assert cost_lines(rows, experiment)[2:] == ["| Hopper-v4 | 2 | 1.00 | 1.50 | 1.50 |"]
+    assert cost_lines([], experiment)[2:] == ["| — | 0 | | | |"]

@@ -244,3 +244,29 @@ def demonstration_modes(task: str, n_demonstrations: int):
 
     trajectories = load_demonstrations(task)[:n_demonstrations]
     return mode_frequencies([int(t.infos[-1]["mode"]) for t in trajectories], len(get_task(task).modes))
+
+
+def cost_lines(rows: List[Dict[str, str]], experiment) -> List[str]:
+    """A table of what an experiment's finished cells cost against what ``--dry-run`` estimated for them before
+    any had finished (``experiment.work(cell) × seconds_per_step``; once cells finish, ``--dry-run`` uses their
+    measured rates instead), per task: wall seconds of the worker that ran each cell (one core a worker, so
+    about its CPU time; a resumed cell counts its last attempt only)."""
+    from runner.dispatch import row_cell
+
+    cells: Dict[tuple, Dict[str, str]] = {}
+    for row in rows:
+        wall = row.get("wall_s")
+        if row.get("cell_id") and wall not in (None, "") and float(wall) == float(wall):  # NaN: a lost worker
+            cells[(row["cell_id"], row["package"])] = row
+    per_task: Dict[str, List[float]] = {}
+    for row in cells.values():
+        totals = per_task.setdefault(row["task"], [0, 0.0, 0.0])
+        totals[0] += 1
+        totals[1] += experiment.work(row_cell(row)) * experiment.seconds_per_step
+        totals[2] += float(row["wall_s"])
+    lines = ["| task | cells finished | estimated (CPU-hours) | took (CPU-hours) | took / estimated |",
+             "|---|---:|---:|---:|---:|"]
+    for task, (count, estimate, took) in sorted(per_task.items()):
+        ratio = f"{took / estimate:.2f}" if estimate > 0 else "—"
+        lines.append(f"| {task} | {count} | {estimate / 3600:.2f} | {took / 3600:.2f} | {ratio} |")
+    return lines if per_task else lines + ["| — | 0 | | | |"]

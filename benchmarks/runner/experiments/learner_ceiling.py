@@ -188,6 +188,11 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
               "entry for the task (the installed `rl_zoo3`); where an entry names no network, SB3's default "
               "(64×64 tanh, log σ₀ 0) is what ran. Full settings per row: the `ppo_settings` column of "
               f"`benchmarks/results/{NAME}.csv`. The comparison's plot draws these final numbers as black lines."]
+    from runner.experiments import get
+    from runner.reporting import cost_lines
+
+    lines += ["", "CPU cost of the finished cells against `--dry-run`'s estimate before any had finished:", "",
+              *cost_lines(rows, get(NAME))]
     plot_curves(rows, Path(results_dir) / f"{NAME}.png", TASKS, SETTINGS,
                 panel_title=lambda task, _: f"{task}: PPO on the true reward")
     write_section(NAME, "The learner's ceiling: PPO on the true reward (issue 30)", lines,

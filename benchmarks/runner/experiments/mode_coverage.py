@@ -630,8 +630,10 @@ def _modes(row: Dict[str, str], column: str) -> str:
 
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
-    from runner.reporting import mean_std, write_section
+    from runner.experiments import get
+    from runner.reporting import cost_lines, mean_std, write_section
 
+    cost = cost_lines(rows, get("mode_coverage"))
     rows = sorted(_newest(rows), key=_key)
     results_dir = Path(results_dir)
     drawn = {"reacher": plot_reacher(rows, results_dir / FIGURES["reacher"]),
@@ -691,7 +693,8 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
                      f"{_fmt(r, 'tv_demonstrations')} | {_modes(r, 'near_mode_frequencies')} | "
                      f"{_fmt(r, 'near_target')} | {_fmt(r, 'near_tv_expert')} | "
                      f"{_fmt(r, 'near_tv_demonstrations')} | {_fmt(r, 'emd_to_expert', 3)} |")
-    lines += ["", "</details>", "",
+    lines += ["", "</details>", "", "**CPU cost** of the finished cells (every package version) against "
+              "`--dry-run`'s estimate before any cell had finished:", "", *cost, "",
               "Each method at its newest package version. Raw rows (learning curves too, `evaluation` = curve): "
               "`benchmarks/results/mode_coverage.csv`."]
     write_section("mode_coverage", "Mode coverage: which of the expert's modes each method keeps (issue 29)",

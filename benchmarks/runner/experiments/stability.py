@@ -16,11 +16,15 @@ env steps a trial) — and on ``slil.yml``'s task entry otherwise.  The grid rea
 a cell's overrides are the whole setting and a cell made before an entry existed is another cell (its rows stay,
 named by their setting).  Each row's ``setting`` column names what it ran on.
 
-Shared cells.  A chunk of a runner cell reseeds from the cell seed and chunk index (``runner.train``) and every
-setting's learning rate is a constant, so the first 500k env steps of a 2M ``stability_budget`` cell are those of
-a 500k cell with the same overrides.  The λ and learning-rate grids therefore leave out the value the setting
-itself has (SLIL's λ, each method's learning rate) and their reports read that point from
-``stability_budget.csv``, cut at 500k env steps.
+Shared cells.  A runner cell trains in chunks that end at the same targets (every 50k env steps) whatever its
+budget, each chunk reseeded from the cell seed and chunk index and evaluated on seeds from the cell seed alone
+(``runner.train``), so the first 10 evaluations of a 2M ``stability_budget`` cell are those of a 500k cell with
+the same overrides (on the same hardware).  The λ and learning-rate grids therefore leave out the value the
+setting itself has (SLIL's λ, each method's learning rate) and their reports read that point from
+``stability_budget.csv``, cut after its 10th evaluation.  A cell's rows reach the CSV only when it finishes, so
+that point appears once the 2M cells have.  Learners finish their last rollout (or GAIL round) past a target, so
+evaluations land a little after each 50k (SLIL at 500,224; GAIL's tuned 16,384-step rounds at 65,536, 114,688,
+..., 507,904): the cut is by count, and "at 1M" below is the evaluation nearest 1M within 25k (GAIL: 1,015,808).
 
 Evaluation as in the comparison: 20 episodes on env seeds no training used, true reward, deterministic policy,
 every 50k env steps; finals are each seed's mean of its last 3 evaluations.  A 2M cell (about 3 CPU-hours for
@@ -162,15 +166,19 @@ def check_override(key, value) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- reports
-def _cells(rows: List[Dict[str, str]], up_to: Optional[int] = None) -> Dict[tuple, List[Dict[str, str]]]:
-    """(method, package, seed, overrides JSON) -> that cell's rows by env steps, cut at ``up_to`` env steps."""
+#: evaluations of a sweep cell (a 500k cell's; a 2M cell is cut after as many)
+SWEEP_EVALUATIONS = SWEEP_TIMESTEPS // EVAL_EVERY
+
+
+def _cells(rows: List[Dict[str, str]], evaluations: Optional[int] = None) -> Dict[tuple, List[Dict[str, str]]]:
+    """(method, package, seed, overrides JSON) -> that cell's rows by env steps, its first ``evaluations``
+    only."""
     cells: Dict[tuple, List[Dict[str, str]]] = {}
     for row in rows:
-        if not row.get("cell_id") or (up_to is not None and int(row["env_steps"]) > up_to):
-            continue
-        cells.setdefault((row["method"], row["package"], row["seed"], row.get("overrides") or "{}"),
-                         []).append(row)
-    return {key: sorted(group, key=lambda r: int(r["env_steps"])) for key, group in cells.items()}
+        if row.get("cell_id"):
+            cells.setdefault((row["method"], row["package"], row["seed"], row.get("overrides") or "{}"),
+                             []).append(row)
+    return {key: sorted(group, key=lambda r: int(r["env_steps"]))[:evaluations] for key, group in cells.items()}
 
 
 def seed_summary(curve: List[Dict[str, str]]) -> Dict[str, Any]:
@@ -198,17 +206,25 @@ def _read(results_dir: Path, name: str) -> List[Dict[str, str]]:
 def swept_points(rows: List[Dict[str, str]], budget_rows: List[Dict[str, str]], swept: str,
                  methods=METHODS) -> Dict[tuple, Dict[str, Any]]:
     """(method, swept value, setting, package) -> {"seeds": [seed_summary...], "curves": {seed: rows}}: the
-    sweep's own cells and the ``stability_budget`` cells cut at :data:`SWEEP_TIMESTEPS` (the setting's own
-    value).  A cell cut short of the budget (still running) is left out."""
+    sweep's own cells and the ``stability_budget`` cells cut after :data:`SWEEP_EVALUATIONS` evaluations (the
+    setting's own value).  A curve with fewer evaluations is left out.  Cells whose other overrides differ
+    (two older entries) are two points even where their setting names agree (the name then says which)."""
     points: Dict[tuple, Dict[str, Any]] = {}
+    bases: Dict[tuple, List[str]] = {}
     for source in (rows, budget_rows):
-        for (method, package, seed, overrides), curve in _cells(source, SWEEP_TIMESTEPS).items():
-            if method not in methods or int(curve[-1]["env_steps"]) < SWEEP_TIMESTEPS - EVAL_EVERY // 2:
+        for (method, package, seed, overrides), curve in _cells(source, SWEEP_EVALUATIONS).items():
+            if method not in methods or len(curve) < SWEEP_EVALUATIONS:
                 continue
             kwargs = json.loads(overrides)
             value = effective(kwargs, swept)
-            key = (method, float(value), setting_name(method, kwargs, swept), package)
-            entry = points.setdefault(key, {"seeds": [], "curves": {}})
+            name = setting_name(method, kwargs, swept)
+            base = json.dumps({k: v for k, v in kwargs.items() if k != swept}, sort_keys=True)
+            known = bases.setdefault((method, float(value), name, package), [])
+            if base not in known:
+                known.append(base)
+            if len(known) > 1:  # another setting under the same name: numbered, not merged
+                name = f"{name} #{known.index(base) + 1}"
+            entry = points.setdefault((method, float(value), name, package), {"seeds": [], "curves": {}})
             entry["seeds"].append({"seed": int(seed), **seed_summary(curve)})
             entry["curves"][seed] = curve
     return points
@@ -262,7 +278,7 @@ def lambda_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     labels = sorted({f"λ={key[1]:g}" for key in drawn}, key=lambda s: float(s[2:]))
     plot_curves(_as_curve_rows(drawn, lambda key: f"λ={key[1]:g}"), results_dir / f"{LAMBDA}.png", [TASK], labels,
                 panel_title=lambda task, n: f"SLIL, {task}, {n} demonstrations, by λ")
-    write_section(LAMBDA, "Stability: SLIL's λ (Fig. 11; issue 30)", lines + _settings_lines(),
+    write_section(LAMBDA, "Stability: SLIL's λ (Fig. 11; issue 30)", lines + _settings_lines(rows, LAMBDA),
                   path=results_dir / "RESULTS.md")
 
 
@@ -277,8 +293,13 @@ def _newest_setting(points: Dict[tuple, Dict[str, Any]]) -> Dict[str, tuple]:
     return {method: pick for method, (_, pick) in best.items()}
 
 
-def _settings_lines() -> List[str]:
-    lines = ["", "Settings (what a new cell runs on):"]
+def _settings_lines(rows: List[Dict[str, str]], name: str) -> List[str]:
+    """Each method's setting, and what this experiment's finished cells cost."""
+    from runner.experiments import get
+    from runner.reporting import cost_lines
+
+    lines = ["", "CPU cost of the finished cells against `--dry-run`'s estimate before any had finished:", "",
+             *cost_lines(rows, get(name)), "", "Settings (what a new cell runs on):"]
     for method in METHODS:
         name, overrides = setting(method)
         shown = json.dumps(overrides, sort_keys=True) if overrides else "the task's slil.yml entry"
@@ -337,7 +358,7 @@ def lr_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     fig.tight_layout()
     fig.savefig(results_dir / f"{LR}.png", dpi=110)
     plt.close(fig)
-    write_section(LR, "Stability: the learning rate (Fig. 12; issue 30)", lines + _settings_lines(),
+    write_section(LR, "Stability: the learning rate (Fig. 12; issue 30)", lines + _settings_lines(rows, LR),
                   path=results_dir / "RESULTS.md")
 
 
@@ -387,7 +408,7 @@ def budget_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     plot_curves(current, results_dir / f"{BUDGET}.png", [TASK], METHODS,
                 panel_title=lambda task, n: f"{task}, {n} demonstrations, each method on its setting")
     write_section(BUDGET, f"Stability: SLIL and GAIL to {LONG_TIMESTEPS // 1_000_000}M env steps (Fig. 13; "
-                  "issue 30)", lines + _settings_lines(), path=results_dir / "RESULTS.md")
+                  "issue 30)", lines + _settings_lines(rows, BUDGET), path=results_dir / "RESULTS.md")
 
 
 EXPERIMENTS = [
