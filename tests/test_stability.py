@@ -97,6 +97,12 @@ def test_a_tiny_long_cell_runs_through_the_real_path_and_keeps_its_state(monkeyp
     assert {r["setting"] for r in rows} == {"an older entry"}  # λ is not swept in stability_budget
     saved = ModeRun(tmp_path / "state" / "cell-pkg").latest
     assert json.loads((saved / "curve.json").read_text())[-1]["env_steps"] == 64
+    from runner.repository_state import progress_lines
+
+    assert progress_lines(tmp_path / "state") == [
+        f"- `cell-pkg`: 64 env steps so far, scaled return {rows[-1]['scaled_return']:.2f} at the latest "
+        "evaluation"]
+    assert progress_lines(tmp_path / "nothing") == []
     # what the sweeps' reports rely on: a shorter cell with the same overrides is the long one's beginning
     from runner.train import train_learner_cell
 

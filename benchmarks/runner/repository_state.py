@@ -94,3 +94,20 @@ def train_keeping_state(cell: Cell, workdir: Path, eval_every: int, n_eval: int,
         rows = train_learner_cell(dataclasses.replace(cell, timesteps=target), workdir, eval_every, n_eval)
         save_state(workdir, state)
     return rows
+
+
+def progress_lines(state_root: Path) -> List[str]:
+    """One Markdown line per cell with state under ``state_root``: its folder (cell id and package), the env
+    steps its latest checkpoint reached and that evaluation's scaled return.  A long cell's rows reach the CSV
+    only when it finishes, so this is what a report can say of it before then."""
+    from runner.train import CURVE
+
+    lines = []
+    for state in sorted(p for p in Path(state_root).glob("*") if p.is_dir()):
+        latest = _latest(state)
+        if _curve_steps(latest) < 0:
+            continue
+        last = json.loads((latest / CURVE).read_text())[-1]
+        lines.append(f"- `{state.name}`: {int(last['env_steps']):,} env steps so far, scaled return "
+                     f"{float(last['scaled_return']):.2f} at the latest evaluation")
+    return lines

@@ -359,6 +359,14 @@ def _check_lines(rows: List[Dict[str, str]]) -> List[str]:
     return lines
 
 
+def _progress() -> List[str]:
+    from runner.repository_state import progress_lines
+
+    running = progress_lines(STATE_DIR)
+    return ["Cells with state in the repository (`benchmarks/results/imitation_protocol_state/`):", "", *running,
+            ""] if running else []
+
+
 def _plot(rows: List[Dict[str, str]], compared: List[Dict[str, str]], path: Path) -> None:
     import matplotlib
 
@@ -452,12 +460,17 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
              f"(`{IMITATION_SOURCES[1]}`). Raw returns: theirs on seals/Walker2d-v0 (no termination, x position "
              "observed, their PPO expert), ours on Walker2d-v4 with termination (the runner's evaluation) and "
              "without it (imitation's way); \"/ own expert\" divides by each side's expert return.", "",
-             *_check_lines(rows), "",
+             *_check_lines(rows), "", *_progress(),
              f"Raw rows: `benchmarks/results/{NAME}.csv` (the `noterm_*` columns on each cell's last row)."]
     others = sorted({_row_variant(r) for r in rows} - set(VARIANTS))
     if others:
         lines += ["", "Cells with other overrides in the CSV, not in these tables: "
                   + "; ".join(f"`{name}`" for name in others) + "."]
+    from runner.experiments import get
+    from runner.reporting import cost_lines
+
+    lines += ["", "CPU cost of the finished cells against `--dry-run`'s estimate before any had finished:", "",
+              *cost_lines(rows, get(NAME))]
     _plot(rows, compared, results_dir / f"{NAME}.png")
     write_section(NAME, "imitation's benchmark protocol: training without fall termination (issue 30)", lines,
                   path=results_dir / "RESULTS.md")

@@ -402,6 +402,12 @@ def budget_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
             lines.append(f"| | GAIL's goal ({name}) | | | | | {'met' if met else 'not met'} | | | |")
     if not groups:
         lines.append("| — | not run yet | | | | | | | | |")
+    from runner.repository_state import progress_lines
+
+    running = progress_lines(STATE_DIR)
+    if running:
+        lines += ["", "Cells with state in the repository (`benchmarks/results/stability_state/`; finished ones "
+                  "are in the table too):", "", *running]
     # the curves of each method's current setting (cells of other settings stay in the table)
     current = [r for r in rows if setting_name(r["method"], json.loads(r.get("overrides") or "{}"))
                == setting(r["method"])[0]]

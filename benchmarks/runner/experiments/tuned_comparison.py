@@ -183,6 +183,11 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
               "the table, marked, below it. Black lines in the plot, where `learner_ceiling` has rows for the "
               "task: PPO on the task's true reward with `slil.yml`'s settings and with RL-Zoo's tuned ones (its "
               "section), the most an RL-only method can expect from those learners."]
+    from runner.experiments import get
+    from runner.reporting import cost_lines
+
+    lines += ["", "CPU cost of the finished cells against `--dry-run`'s estimate before any had finished:", "",
+              *cost_lines(rows, get(NAME))]
     plot_curves(kept, results_dir / f"{NAME}.png", TASKS, comparison.METHODS, levels=ceiling_levels(results_dir))
     write_section(NAME, "Tuned comparison: every method on its tuned setting (issue 30)", lines,
                   path=results_dir / "RESULTS.md")
