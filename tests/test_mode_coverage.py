@@ -211,7 +211,8 @@ def test_dry_run_lists_the_grid_with_a_cpu_estimate(tmp_path, capsys, monkeypatc
     # once per task and seed; + 2 mixture variants on each of those 4 task/demonstration settings x 3 seeds
     assert len(listed) == 7 * 3 * (1 + 2 + 1) + 3 * 3 + 2 * 3 * 4 == 117
     assert out[-1].startswith("117 cells: 0 done, 117 pending, about ") and "CPU-hours" in out[-1]
-    grid = [c for c in mc.grid() if not c.overrides]  # the baselines' grid, the variants below
+    mixtures = mc.mixture_cells()
+    grid = [c for c in mc.grid() if c not in mixtures]  # the baselines' grid, the variants below
     assert [c.id for c in mc.grid()] == listed
     count = lambda **kv: sum(all(getattr(c, k) == v for k, v in kv.items()) for c in grid)  # noqa: E731
     assert count(task=mc.REACHER2) == 21 + 3 and count(task=mc.REACHER4) == 42 + 3
@@ -222,7 +223,9 @@ def test_dry_run_lists_the_grid_with_a_cpu_estimate(tmp_path, capsys, monkeypatc
     assert {c.timesteps for c in grid if c.method not in ("bc", "expert") and c.task != mc.CHEETAH2} == {200_000}
     assert {c.timesteps for c in grid if c.method not in ("bc", "expert") and c.task == mc.CHEETAH2} == {1_000_000}
     assert {c.timesteps for c in grid if c.method in ("bc", "expert")} == {0}
-    assert all(not c.overrides for c in grid) and grid[0].method == "expert"
+    # no overrides but the demo batch of GAIL's cells whose demonstrations are too few for its default
+    assert all(not c.overrides or c.kwargs == {"demo_batch_size": 128} for c in grid)
+    assert grid[0].method == "expert"
     assert mc.grid()[-24:] == mc.mixture_cells()
     # every cell costs something, a 1M-step cell more than a 200k one
     assert mc.budget(grid[-1]) > mc.budget(grid[10]) > mc.budget(grid[0]) > 0
