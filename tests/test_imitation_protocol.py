@@ -3,7 +3,6 @@ the standard task; GAIL at imitation's tuned seals Walker2d settings): its grid,
 running to the fixed horizon while evaluation keeps termination, a tiny cell of each method through the real
 path, the imitation-settings GAILLearner, the long cell's repository state and the report."""
 
-import csv
 import json
 
 import numpy as np
@@ -13,6 +12,7 @@ import sweep  # benchmarks/sweep.py (pytest's pythonpath has benchmarks/)
 from runner import experiments
 from runner.cells import Cell
 from runner.experiments import imitation_protocol as protocol
+from runner.reporting import write_rows
 from runner.repository_state import restore_state
 
 #: 2 chunks of 128 env steps, 2 evaluation episodes each, 1 no-termination episode (1000 steps) at the end
@@ -213,14 +213,6 @@ def _rows(variant_overrides, task, method, seed, values, experiment=protocol.NAM
     return rows
 
 
-def _write(path, rows):
-    header = list(dict.fromkeys(k for r in rows for k in r))
-    with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=header)
-        writer.writeheader()
-        writer.writerows(rows)
-
-
 def test_report_puts_both_protocols_and_the_comparisons_rows_side_by_side(tmp_path):
     seals = {"env_kwargs": protocol.SEALS_ENV_KWARGS}
     rows = (_rows(seals, "Walker2d-v4", "gail", 0, [0.1, 0.5, 0.6, 0.7], noterm=3000)
@@ -228,8 +220,8 @@ def test_report_puts_both_protocols_and_the_comparisons_rows_side_by_side(tmp_pa
             + _rows({}, "Walker2d-v4", "gail", 0, [0.1, 0.2, 0.3], noterm=500)
             + _rows({"env_kwargs": protocol.SEALS_ENV_KWARGS, **protocol.IMITATION_GAIL_WALKER}, "Walker2d-v4",
                     "gail", 0, [0.2, 0.4, 0.5], n_demos=25, timesteps=10_000_000, every=500_000, noterm=2600))
-    _write(tmp_path / f"{protocol.NAME}.csv", rows)
-    _write(tmp_path / "comparison.csv", _rows({}, "Walker2d-v4", "gail", 0, [0.1, 0.15, 0.2],
+    write_rows(tmp_path / f"{protocol.NAME}.csv", rows)
+    write_rows(tmp_path / "comparison.csv", _rows({}, "Walker2d-v4", "gail", 0, [0.1, 0.15, 0.2],
                                               experiment="comparison", package="old")
            + _rows({}, "Walker2d-v4", "slil", 0, [0.9], experiment="comparison", package="old"))
     assert sweep.main([protocol.NAME, "--report-only", "--results-dir", str(tmp_path)]) == 0

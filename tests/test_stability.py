@@ -2,7 +2,6 @@
 entry where one exists) leaving out the value the long cells already give, a tiny cell of each kind through the
 real path (the long one keeping its state in the repository folder), and the three reports from hand-made rows."""
 
-import csv
 import dataclasses
 import json
 
@@ -11,6 +10,7 @@ import pytest
 import sweep  # benchmarks/sweep.py (pytest's pythonpath has benchmarks/)
 from runner.cells import Cell
 from runner.experiments import stability
+from runner.reporting import write_rows
 
 TUNED = {"slil": {"learning_rate": 1e-4, "lambda_gate": 3, "n_steps": 256},
          "gail": {"learning_rate": 3e-4, "disc_lr": 1e-4}}
@@ -124,14 +124,6 @@ def _rows(experiment, method, seed, values, overrides=None, package="p", rollout
              "mean_length": "900", "eval_episodes": "20", "std_return": "1"} for i, v in enumerate(values)]
 
 
-def _write(path, rows):
-    fields = sorted({k for r in rows for k in r})
-    with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(rows)
-
-
 def test_seed_summary_final_reached_and_fluctuation():
     curve = [{"env_steps": str(50_000 * (i + 1)), "scaled_return": str(v)}
              for i, v in enumerate([0.1, 0.5, 0.85, 0.7, 0.9, 0.8, 0.9, 1.0])]
@@ -150,8 +142,8 @@ def test_lambda_report_takes_the_settings_own_lambda_from_the_long_cells_cut_at_
            + _rows(stability.LAMBDA, "slil", 0, [0.9] * 5, {"lambda_gate": 5}))  # cut short: still running
     # a 2M cell at slil.yml's λ 2: 0.6 to 500k, 1.0 after it (which the 500k point must not see)
     long = _rows(stability.BUDGET, "slil", 0, [0.6] * 10 + [1.0] * 30)
-    _write(tmp_path / f"{stability.LAMBDA}.csv", lam)
-    _write(tmp_path / f"{stability.BUDGET}.csv", long)
+    write_rows(tmp_path / f"{stability.LAMBDA}.csv", lam)
+    write_rows(tmp_path / f"{stability.BUDGET}.csv", long)
     assert sweep.main([stability.LAMBDA, "--report-only", "--results-dir", str(tmp_path)]) == 0
     text = (tmp_path / "RESULTS.md").read_text()
     table = [line for line in text.splitlines() if line.startswith("| 1 |") or line.startswith("| 2 |")
@@ -169,8 +161,8 @@ def test_lr_report_and_budget_report(monkeypatch, tmp_path):
     for seed, gail in enumerate([0.5, 0.7, 0.9]):
         long += _rows(stability.BUDGET, "gail", seed, [0.1] * 19 + [gail] * 21, rollout=16_384)
         long += _rows(stability.BUDGET, "slil", seed, [0.85] * 40)
-    _write(tmp_path / f"{stability.LR}.csv", lr)
-    _write(tmp_path / f"{stability.BUDGET}.csv", long)
+    write_rows(tmp_path / f"{stability.LR}.csv", lr)
+    write_rows(tmp_path / f"{stability.BUDGET}.csv", long)
     assert sweep.main([stability.LR, "--report-only", "--results-dir", str(tmp_path)]) == 0
     assert sweep.main([stability.BUDGET, "--report-only", "--results-dir", str(tmp_path)]) == 0
     text = (tmp_path / "RESULTS.md").read_text()

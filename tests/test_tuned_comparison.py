@@ -3,7 +3,6 @@ an entry, at both demonstration counts, the entry as overrides; the entry reache
 epochs included); the report sets each method beside its untuned comparison number and names the methods not
 tuned yet."""
 
-import csv
 import json
 
 import pytest
@@ -12,6 +11,7 @@ import sweep  # benchmarks/sweep.py (pytest's pythonpath has benchmarks/)
 from runner import experiments
 from runner.cells import Cell
 from runner.experiments import tuned_comparison as tc
+from runner.reporting import write_rows
 from sb3_slil.common import zoo_config
 
 ENTRY = tc.ENTRY
@@ -139,14 +139,6 @@ def _rows(task, method, n_demos, seed, values, overrides, package="p", experimen
              "scaled_return": str(v), "mean_length": "400"} for s, v in zip(steps, values, strict=True)]
 
 
-def _write(path, rows):
-    header = list(dict.fromkeys(k for r in rows for k in r))
-    with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=header)
-        writer.writeheader()
-        writer.writerows(rows)
-
-
 def test_report_sets_each_method_beside_its_untuned_number_and_names_the_untuned(tuned_files, tmp_path):
     from runner import reporting
     from runner.experiments import learner_ceiling
@@ -158,9 +150,9 @@ def test_report_sets_each_method_beside_its_untuned_number_and_names_the_untuned
             + _rows(walker, "bc", 4, 0, [0.25], BC_ENTRY)
             # an earlier dril entry: other settings under the same package, left out and counted
             + _rows(walker, "dril", 4, 2, [0.9, 0.9, 0.9], {**DRIL_ENTRY, "learning_rate": 3e-4}))
-    _write(tmp_path / f"{tc.NAME}.csv", rows)
+    write_rows(tmp_path / f"{tc.NAME}.csv", rows)
     # the untuned comparison: 4 demonstrations, no overrides, at its newest package; a --set cell is not it
-    _write(tmp_path / "comparison.csv",
+    write_rows(tmp_path / "comparison.csv",
            _rows(walker, "dril", 4, 0, [0.1, 0.1, 0.1], {}, "old", "comparison", "2026-12-10")
            + _rows(walker, "dril", 4, 0, [0.2, 0.2, 0.2], {}, "new", "comparison")
            + _rows(walker, "dril", 4, 1, [0.4, 0.4, 0.4], {}, "new", "comparison")

@@ -28,7 +28,6 @@ def read_rows(path: Path) -> List[Dict[str, str]]:
 
 def append_row(path: Path, row: Dict[str, object]) -> None:
     """Append one finished run (a killed sweep loses no row); a row with new columns widens the file's header."""
-    from sb3_slil.common.atomic import write_text_atomic
 
     path.parent.mkdir(parents=True, exist_ok=True)
     rows = read_rows(path)
@@ -39,12 +38,18 @@ def append_row(path: Path, row: Dict[str, object]) -> None:
             handle.flush()
             os.fsync(handle.fileno())
         return
-    header += [key for key in row if key not in header]
+    write_rows(path, [*rows, row])
+
+
+def write_rows(path: Path, rows: List[Dict[str, object]]) -> None:
+    """Write ``rows`` as the whole CSV, atomically; its header is every column in the order rows first name it."""
+    from sb3_slil.common.atomic import write_text_atomic
+
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=header)
+    writer = csv.DictWriter(buffer, fieldnames=list(dict.fromkeys(key for row in rows for key in row)))
     writer.writeheader()
-    writer.writerows([*rows, row])
-    write_text_atomic(path, buffer.getvalue())
+    writer.writerows(rows)
+    write_text_atomic(Path(path), buffer.getvalue())
 
 
 def mean_std(values: Iterable[float], digits: int = 2) -> str:
@@ -148,6 +153,23 @@ def tail_means(rows: List[Dict[str, str]], tail: int, min_gap: int = 0):
             summary["mode_frequencies"] = json.loads(curve[-1]["mode_frequencies"])
         groups.setdefault((task, n_demos, method, package), []).append(summary)
     return groups
+
+
+def package_groups(groups, newest: Dict[tuple, str], order=()):
+    """:func:`tail_means`' groups in table order — by task, number of demonstrations, the method's place in
+    ``order`` (others last), then each method's newest package first — as (task, n_demonstrations, method,
+    package, group, seeds as text, " (older code)" or "" for the newest package)."""
+    rank = {name: i for i, name in enumerate(order)}
+
+    def place(item):
+        task, n_demos, method, package = item[0]
+        return (task, int(n_demos or 0), rank.get(method, len(rank)), package != newest[(task, n_demos, method)],
+                package)
+
+    for (task, n_demos, method, package), group in sorted(groups.items(), key=place):
+        seeds = ", ".join(str(g["seed"]) for g in sorted(group, key=lambda g: g["seed"]))
+        older = "" if package == newest[(task, n_demos, method)] else " (older code)"
+        yield task, n_demos, method, package, group, seeds, older
 
 
 def newest_packages(rows: List[Dict[str, str]]) -> Dict[tuple, str]:

@@ -71,7 +71,7 @@ def check_override(key, value) -> None:
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
 
-    from runner.reporting import mean_std, newest_packages, plot_curves, tail_means, write_section
+    from runner.reporting import mean_std, newest_packages, package_groups, plot_curves, tail_means, write_section
 
     groups = tail_means(rows, TAIL, min_gap=EVAL_EVERY // 2)
     newest = newest_packages(rows)
@@ -81,13 +81,8 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
              "deterministic policy; BC: its one evaluation); mean ± std over seeds.", "",
              "| task | method | package | seeds | env steps (min over seeds) | scaled return | episode length |",
              "|---|---|---|---|---:|---:|---:|"]
-    order = {m: i for i, m in enumerate(METHODS)}
-    for (task, n_demos, method, package), group in sorted(
-            groups.items(), key=lambda kv: (kv[0][0], order.get(kv[0][2], 99),
-                                            kv[0][3] != newest[kv[0][:3]], kv[0][3])):
+    for task, _, method, package, group, seeds, older in package_groups(groups, newest, METHODS):
         scaled = [g["scaled_return"] for g in group]
-        seeds = ", ".join(str(g["seed"]) for g in sorted(group, key=lambda g: g["seed"]))
-        older = "" if package == newest[(task, n_demos, method)] else " (older code)"
         lines.append(f"| {task} | {method} | `{package}`{older} | {seeds} | "
                      f"{min(g['env_steps'] for g in group):,} | {mean_std(scaled)} | "
                      f"{np.mean([g['mean_length'] for g in group]):.0f} |")

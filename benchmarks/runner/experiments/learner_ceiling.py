@@ -173,7 +173,7 @@ def ceiling_levels(results_dir: Path) -> Dict[str, List[Tuple[str, float]]]:
 
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
-    from runner.reporting import mean_std, plot_curves, write_section
+    from runner.reporting import mean_std, package_groups, plot_curves, write_section
 
     rows, groups, newest = _newest_groups(rows)
     settings_of = {(r["task"], r["method"], r["package"]): r.get("ppo_settings", "") for r in rows}
@@ -185,12 +185,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
              "expert 1, uniform random 0 (the bundled expert statistics); return: the raw episode return.", "",
              "| task | learner | settings | package | seeds | env steps (min over seeds) | scaled return | "
              "return | episode length |", "|---|---|---|---|---|---:|---:|---:|---:|"]
-    order = {s: i for i, s in enumerate(SETTINGS)}
-    for (task, n_demos, setting, package), group in sorted(
-            groups.items(), key=lambda kv: (kv[0][0], order.get(kv[0][2], 99),
-                                            kv[0][3] != newest[kv[0][:3]], kv[0][3])):
-        seeds = ", ".join(str(g["seed"]) for g in sorted(group, key=lambda g: g["seed"]))
-        older = "" if package == newest[(task, n_demos, setting)] else " (older code)"
+    for task, _, setting, package, group, seeds, older in package_groups(groups, newest, SETTINGS):
         lines.append(f"| {task} | {setting} | {summary(settings_of.get((task, setting, package), ''))} | "
                      f"`{package}`{older} | {seeds} | {min(g['env_steps'] for g in group):,} | "
                      f"{mean_std(g['scaled_return'] for g in group)} | "

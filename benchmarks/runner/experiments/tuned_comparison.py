@@ -122,7 +122,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
 
     from runner.experiments.learner_ceiling import ceiling_levels
-    from runner.reporting import mean_std, newest_packages, plot_curves, tail_means, write_section
+    from runner.reporting import mean_std, newest_packages, package_groups, plot_curves, tail_means, write_section
     from sb3_slil.common.zoo_config import hyperparams_file
 
     results_dir = Path(results_dir)
@@ -149,12 +149,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
              "| task | demonstrations | method | package | seeds | env steps (min over seeds) | scaled return | "
              "untuned (comparison) | episode length |",
              "|---|---:|---|---|---|---:|---:|---:|---:|"]
-    order = {m: i for i, m in enumerate(CANDIDATES)}
-    for (task, n_demos, method, package), group in sorted(
-            groups.items(), key=lambda kv: (kv[0][0], int(kv[0][1] or 0), order.get(kv[0][2], 99),
-                                            kv[0][3] != newest[kv[0][:3]], kv[0][3])):
-        seeds = ", ".join(str(g["seed"]) for g in sorted(group, key=lambda g: g["seed"]))
-        older = "" if package == newest[(task, n_demos, method)] else " (older code)"
+    for task, n_demos, method, package, group, seeds, older in package_groups(groups, newest, CANDIDATES):
         lines.append(f"| {task} | {n_demos} | {method} | `{package}`{older} | {seeds} | "
                      f"{min(g['env_steps'] for g in group):,} | {mean_std(g['scaled_return'] for g in group)} | "
                      f"{untuned.get((task, n_demos, method), '—')} | "
