@@ -409,8 +409,10 @@ def budget_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
         lines += ["", "Cells with state in the repository (`benchmarks/results/stability_state/`; finished ones "
                   "are in the table too):", "", *running]
     # the curves of each method's current setting (cells of other settings stay in the table)
-    current = [r for r in rows if setting_name(r["method"], json.loads(r.get("overrides") or "{}"))
-               == setting(r["method"])[0]]
+    # one look at the hyperparameters files per cell, not per row
+    is_current = {(method, overrides): setting_name(method, json.loads(overrides)) == setting(method)[0]
+                  for method, _, _, overrides in _cells(rows)}
+    current = [r for r in rows if is_current[(r["method"], r.get("overrides") or "{}")]]
     plot_curves(current, results_dir / f"{BUDGET}.png", [TASK], METHODS,
                 panel_title=lambda task, n: f"{task}, {n} demonstrations, each method on its setting")
     write_section(BUDGET, f"Stability: SLIL and GAIL to {LONG_TIMESTEPS // 1_000_000}M env steps (Fig. 13; "
