@@ -138,6 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--report-only", action="store_true", help="redraw the report from the rows on file")
     parser.add_argument("--results-dir", type=Path, default=RESULTS_DIR, help="CSV, RESULTS.md and plots")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--rekey-packages", action="store_true",
+                        help="first rename the rows' package versions as runner.provenance.package_version names "
+                             "them now (after its definition changed), so rows of an equal package count as done")
     return parser
 
 
@@ -159,6 +162,15 @@ def main(argv=None) -> int:
         store = ResultStore(args.results_dir, experiment.name)
         for message in store.set_aside_cut_line():  # a cut last line: its cell is then run again
             print(f"sweep.py: {message}", file=sys.stderr)
+        if args.rekey_packages:
+            from runner.provenance import renamed_version
+
+            try:
+                renamed = store.rekey(renamed_version)
+            except ValueError as exc:  # two rows of one evaluation would share a version
+                raise _CliError(str(exc)) from None
+            for old, new in sorted(renamed.items()):
+                print(f"sweep.py: {store.path.name}: rows of package {old} are now keyed {new}", file=sys.stderr)
         return _sweep(args, experiment, cells, store, version)
     except (experiments.UnknownExperimentError, _CliError, DamagedCSV) as exc:
         print(f"sweep.py: error: {exc}", file=sys.stderr)

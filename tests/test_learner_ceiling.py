@@ -200,8 +200,8 @@ def test_report_and_the_ceiling_lines_the_comparison_plot_draws(tmp_path):
 
 
 def test_the_packages_reported_as_one_learner_differ_in_nothing_a_ceiling_cell_reads():
-    """Seeds 0, 1 and 2 ran at three package versions; the report treats them as one only while git says their
-    trees differ by a comment's line wrap and GAIL's hyperparameters file."""
+    """Seeds 0 and 1 ran at two package versions (seed 2's rows are keyed as seed 1's); the report treats them as
+    one only while git says their trees differ by a comment's line wrap."""
     import subprocess
     from pathlib import Path
 
@@ -212,7 +212,7 @@ def test_the_packages_reported_as_one_learner_differ_in_nothing_a_ceiling_cell_r
         if diff.returncode != 0:
             pytest.skip(f"git objects {first}/{other} not in this clone: {diff.stderr.strip()}")
         changed = {line.split("\t")[2]: line.split("\t")[:2] for line in diff.stdout.splitlines()}
-        assert set(changed) <= {"tasks/__init__.py", "data/hyperparams/gail.yml"}
+        assert set(changed) <= {"tasks/__init__.py"}
         if "tasks/__init__.py" in changed:  # the comment's rewrap: as many lines in as out
             command = ["git", "diff", "--word-diff=porcelain", first, other, "--", "tasks/__init__.py"]
             words = subprocess.run(command, cwd=root, capture_output=True, text=True, check=True).stdout
@@ -222,5 +222,5 @@ def test_the_packages_reported_as_one_learner_differ_in_nothing_a_ceiling_cell_r
                              not line.startswith("+++"))
             assert removed.split() == added.split()
     labels = {learner_ceiling.same_learner(p) for p in learner_ceiling.SAME_LEARNER}
-    assert labels == {"e28983b = bfb95fc = 10a5267"}
+    assert labels == {"e28983b = bfb95fc"}
     assert learner_ceiling.same_learner("other") == "other"

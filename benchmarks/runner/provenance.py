@@ -4,13 +4,14 @@ the machine, stamped on every row and RESULTS.md section."""
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
 import platform
 import shlex
 import subprocess
 import sys
 from pathlib import Path
-from typing import Dict
+from typing import Dict, List, Optional, Tuple
 
 
 def command_line() -> str:
@@ -23,20 +24,152 @@ def command_line() -> str:
     return " ".join(["python", shlex.quote(str(script)), *map(shlex.quote, sys.argv[1:])])
 
 
-def _git(*args: str) -> str:
-    root = Path(__file__).resolve().parents[2]  # the repository (this file: benchmarks/runner/provenance.py)
-    return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+def _repository() -> Path:
+    return Path(__file__).resolve().parents[2]  # this file: benchmarks/runner/provenance.py
+
+
+def _git(*args: str, root: Optional[Path] = None) -> str:
+    return subprocess.run(["git", *args], cwd=root or _repository(), capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
+#: the package's hyperparameters folder, relative to sb3_slil/: its files' named entries (tuned settings) are left
+#: out of the package version
+HYPERPARAMS = "data/hyperparams"
+
+
+def without_named_entries(text: str) -> str:
+    """A hyperparameters file's ``text`` less every named entry (``Walker2d-v4-tuned``) that
+    ``sb3_slil.common.zoo_config.write_entry`` appended: the block from its ``# >>> NAME: `` line to its
+    ``# <<< NAME`` line, with the blank line above it.  What is left is what a learner reads by env id.  Text with
+    no block comes back as it is; otherwise it ends in one newline, as it did before the first block was appended
+    (tests/test_provenance.py checks this against write_entry itself).
+
+    :raises ValueError: a block whose end line is missing."""
+    lines = text.splitlines(keepends=True)
+    kept: List[str] = []
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        if not (line.startswith("# >>> ") and ": " in line):
+            kept.append(line)
+            i += 1
+            continue
+        end = "# <<< " + line[len("# >>> "):].split(": ", 1)[0]
+        stop = next((j for j in range(i + 1, len(lines)) if lines[j].rstrip("\n") == end), None)
+        if stop is None:
+            raise ValueError(f"named entry block {line.strip()!r} has no line {end!r}")
+        if kept and not kept[-1].strip():
+            kept.pop()
+        i = stop + 1
+    return text if len(kept) == len(lines) else "".join(kept).rstrip("\n") + "\n"
+
+
+def _implicit_settings(text: str) -> Optional[str]:
+    """:func:`without_named_entries`, or None where nothing but comments is left (a file of named entries only,
+    as gail.yml and bc.yml are)."""
+    import yaml
+
+    rest = without_named_entries(text)
+    return rest if yaml.safe_load(rest) else None
+
+
+def _git_hash(kind: str, body: bytes) -> str:
+    return hashlib.sha1(f"{kind} {len(body)}".encode() + b"\0" + body).hexdigest()
+
+
+def _tree_hash(entries: List[Tuple[str, str, str]]) -> str:
+    """Git's object id of a tree of ``(mode, name, id)`` entries (``git ls-tree``'s fields), computed without
+    writing it: sorted as git sorts them (a folder's name as ``name/``), modes without leading zeros."""
+    def order(entry):
+        mode, name, _ = entry
+        return name.encode() + (b"/" if mode == "040000" else b"")
+
+    return _git_hash("tree", b"".join(f"{mode.lstrip('0')} {name}".encode() + b"\0" + bytes.fromhex(oid)
+                                      for mode, name, oid in sorted(entries, key=order)))
+
+
+def _ls_tree(tree: str, root: Optional[Path]) -> List[Tuple[str, str, str]]:
+    entries = []
+    for line in _git("ls-tree", tree, root=root).splitlines():
+        meta, name = line.split("\t", 1)
+        mode, _, oid = meta.split()
+        entries.append((mode, name, oid))
+    return entries
+
+
+def package_version(tree: str = "HEAD:sb3_slil", root: Optional[Path] = None) -> str:
+    """The version cells and rows are keyed by: the git id (7 digits) of the tree of ``sb3_slil/`` (``tree``: any
+    name git resolves to it, an older version's id included), its hyperparameters files taken without their named
+    entries.  A run reads a named entry only through its overrides, which its cell id holds, so writing one
+    (``benchmarks/tune.py write``) leaves every other cell's rows and cache current; a file of named entries
+    only counts as absent.  A tree with no named entry keeps its own id; any other change to the package, a
+    comment included, is another version."""
+    package = _git("rev-parse", tree, root=root)
+    folder = Path(HYPERPARAMS)
+    try:
+        files = _ls_tree(f"{package}:{folder}", root)
+    except subprocess.CalledProcessError:  # a version without the folder
+        return package[:7]
+    kept, changed = [], False
+    for mode, name, oid in files:
+        if mode != "040000" and name.endswith(".yml"):
+            text = subprocess.run(["git", "cat-file", "blob", oid], cwd=root or _repository(), capture_output=True,
+                                  check=True).stdout.decode()
+            rest = _implicit_settings(text)
+            if rest != text:
+                changed = True
+                if rest is None:
+                    continue
+                oid = _git_hash("blob", rest.encode())
+        kept.append((mode, name, oid))
+    if not changed:
+        return package[:7]
+    oid = _tree_hash(kept) if kept else None
+    while str(folder) != ".":  # rebuild the trees above the changed folder, up to sb3_slil/ itself
+        parent = folder.parent
+        entries = [e for e in _ls_tree(f"{package}:{parent}" if str(parent) != "." else package, root)
+                   if e[1] != folder.name]
+        oid = _tree_hash(entries + ([("040000", folder.name, oid)] if oid else []))
+        folder = parent
+    return oid[:7]
+
+
+def renamed_version(version: str, root: Optional[Path] = None) -> str:
+    """A version on file (a row's ``package``) as :func:`package_version` names it: the same text where git has no
+    such tree (``+dirty``, ``unknown``, a version from another clone's history)."""
+    if not version or "+" in version or not all(c in "0123456789abcdef" for c in version):
+        return version
+    try:
+        return package_version(f"{version}^{{tree}}", root)
+    except subprocess.CalledProcessError:
+        return version
+
+
+def _dirty(root: Optional[Path] = None) -> bool:
+    """Whether the working tree's ``sb3_slil/`` differs from HEAD's in anything but named entries."""
+    root = root or _repository()
+    for line in _git("status", "--porcelain", "--untracked-files=no", "sb3_slil", root=root).splitlines():
+        path = line[3:].split(" -> ")[-1]
+        if not (path.startswith(f"sb3_slil/{HYPERPARAMS}/") and path.endswith(".yml")):
+            return True
+        shown = subprocess.run(["git", "show", f"HEAD:{path}"], cwd=root, capture_output=True)
+        head = _implicit_settings(shown.stdout.decode()) if shown.returncode == 0 else None
+        work = _implicit_settings((root / path).read_text()) if (root / path).is_file() else None
+        if head != work:
+            return True
+    return False
 
 
 @functools.lru_cache(maxsize=None)
 def code_version() -> Dict[str, str]:
-    """What code a benchmark runs: ``commit`` (HEAD) and ``package`` (the git tree of sb3_slil/, which changes
-    only when the package does; ``+dirty`` with uncommitted changes there).  A resumable benchmark keys its runs
+    """What code a benchmark runs: ``commit`` (HEAD) and ``package`` (:func:`package_version`, which changes only
+    when the package does; ``+dirty`` with uncommitted changes there).  A resumable benchmark keys its runs
     by ``package``, so rows made by another version of the package are neither resumed nor mixed in.  Cached:
     the first call, at start-up, names the code that was imported."""
     try:
-        commit, package = _git("rev-parse", "--short", "HEAD"), _git("rev-parse", "--short", "HEAD:sb3_slil")
-        dirty = _git("status", "--porcelain", "--untracked-files=no", "sb3_slil")
+        commit, package = _git("rev-parse", "--short", "HEAD"), package_version()
+        dirty = _dirty()
     except (OSError, subprocess.CalledProcessError):
         return {"commit": "unknown", "package": "unknown"}
     return {"commit": commit, "package": package + ("+dirty" if dirty else "")}

@@ -188,6 +188,39 @@ class ResultStore:
             _write_csv(self.path, [*existing, *new])
         return True
 
+    def rekey(self, version_of) -> Dict[str, str]:
+        """Rename the ``package`` of every row (both files) to ``version_of(package)``, for when what a package
+        version means changes (``runner.provenance.package_version``): rows that the new definition names the
+        current version then count as done.  Returns ``{old: new}`` for the versions renamed; one atomic replace
+        per file.
+
+        :raises ValueError: one cell's rows of two versions would then share one (nothing written)."""
+        renamed: Dict[str, str] = {}
+        for path in (self.path, self.failures_path):
+            if not path.is_file():
+                continue
+            with _locked(path):
+                rows = read_csv(path)
+                for row in rows:
+                    old = row.get("package") or ""
+                    if old and old not in renamed:
+                        renamed[old] = version_of(old)
+                changed = [{**row, "package": renamed[row["package"]]} if row.get("package") else row
+                           for row in rows]
+                if path == self.path:  # one cell's rows of two old versions may not become one version's
+                    sources: Dict[Tuple[str, str], set] = {}
+                    for row, new in zip(rows, changed, strict=True):
+                        if row.get("cell_id"):
+                            sources.setdefault((row["cell_id"], new.get("package", "")), set()).add(row["package"])
+                    for (cell_id, version), olds in sources.items():
+                        if len(olds) > 1:
+                            olds = ", ".join(sorted(olds))
+                            raise ValueError(f"{path}: cell {cell_id} has rows of versions {olds}, which would "
+                                             f"all be version {version}; nothing was changed")
+                if changed != rows:
+                    _write_csv(path, changed)
+        return {old: new for old, new in renamed.items() if old != new}
+
     def record_failure(self, row: Dict[str, object]) -> None:
         """Add one failed attempt (``cell_id``, ``package``, ``error``, ...)."""
         with _locked(self.failures_path):

@@ -128,10 +128,11 @@ def summary(settings_json: str) -> str:
 
 
 #: package versions whose ``sb3_slil/`` trees differ in nothing a ceiling cell reads, reported as one (the
-#: cells are keyed by package, so each seed ran at another): ``git diff e28983b bfb95fc`` is a comment's line wrap
-#: in ``tasks/__init__.py``; ``git diff bfb95fc 10a5267`` adds ``data/hyperparams/gail.yml``, which PPO on the
-#: true reward never opens.  ``tests/test_learner_ceiling.py`` checks the diffs are still only these.
-SAME_LEARNER = ("e28983b", "bfb95fc", "10a5267")
+#: cells are keyed by package, so the seeds ran at two): ``git diff e28983b bfb95fc`` is a comment's line wrap
+#: in ``tasks/__init__.py``.  (Seed 2 ran at 10a5267, bfb95fc plus gail.yml's named entry, which the package
+#: version now leaves out: its rows were renamed bfb95fc by ``sweep.py --rekey-packages``.)
+#: ``tests/test_learner_ceiling.py`` checks the diff is still only this.
+SAME_LEARNER = ("e28983b", "bfb95fc")
 
 
 def same_learner(package: str) -> str:

@@ -1,0 +1,134 @@
+"""The package version rows and cells are keyed by (benchmarks/runner/provenance.py): a git tree id that named
+hyperparameter entries leave alone, and the renaming of rows on file when that definition changes."""
+
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from runner import provenance
+from runner.reporting import write_rows
+from runner.store import ResultStore
+from sb3_slil.common import zoo_config
+
+REPOSITORY = Path(__file__).resolve().parent.parent
+SLIL_YML = "# slil hyperparameters\ndefault: &d\n  n_envs: 1\nHopper-v4:\n  <<: *d\n  n_timesteps: 1000\n"
+GAIL_HEADER = "# gail hyperparameters: named entries only\n"
+
+
+def _git(root, *args):
+    return subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args], cwd=root, check=True,
+                          capture_output=True, text=True).stdout.strip()
+
+
+@pytest.fixture
+def repo(tmp_path):
+    """A git repository with a tiny sb3_slil/ (one module, one hyperparameters file), committed."""
+    (tmp_path / "sb3_slil" / "data" / "hyperparams").mkdir(parents=True)
+    (tmp_path / "sb3_slil" / "module.py").write_text("x = 1\n")
+    (tmp_path / "sb3_slil" / "data" / "hyperparams" / "slil.yml").write_text(SLIL_YML)
+    _git(tmp_path, "init", "-q")
+    _commit(tmp_path)
+    return tmp_path
+
+
+def _commit(root):
+    _git(root, "add", "-A")
+    _git(root, "commit", "-q", "-m", "change")
+
+
+def _tree(root):
+    return _git(root, "rev-parse", "HEAD:sb3_slil")[:7]
+
+
+def test_without_named_entries_undoes_write_entry(tmp_path):
+    path = tmp_path / "slil.yml"
+    path.write_text(SLIL_YML)
+    zoo_config.write_entry(path, "Hopper-v4-tuned", {"learning_rate": 1e-4}, comment=("tuned",))
+    zoo_config.write_entry(path, "Walker2d-v4-tuned", {"n_epochs": 5})
+    assert path.read_text() != SLIL_YML
+    assert provenance.without_named_entries(path.read_text()) == SLIL_YML
+    zoo_config.write_entry(path, "Hopper-v4-tuned", {"learning_rate": 3e-4}, replace=True)  # moved to the end
+    assert provenance.without_named_entries(path.read_text()) == SLIL_YML
+    assert provenance.without_named_entries(SLIL_YML + "\n\n") == SLIL_YML + "\n\n"  # no block: as it is
+
+    named_only = tmp_path / "gail.yml"
+    zoo_config.write_entry(named_only, "Walker2d-v4-tuned", {"n_epochs": 5}, header=GAIL_HEADER)
+    assert provenance._implicit_settings(named_only.read_text()) is None
+
+
+def test_without_named_entries_refuses_a_cut_block():
+    with pytest.raises(ValueError, match="# <<< Walker2d-v4-tuned"):
+        provenance.without_named_entries(SLIL_YML + "\n# >>> Walker2d-v4-tuned: written\nWalker2d-v4-tuned: {}\n")
+
+
+def test_tree_hash_is_gits():
+    for tree in ("HEAD:sb3_slil", "HEAD:sb3_slil/data", "HEAD:tests"):
+        assert provenance._tree_hash(provenance._ls_tree(tree, REPOSITORY)) == _git(REPOSITORY, "rev-parse", tree)
+
+
+def test_named_entries_leave_the_version_alone(repo):
+    before = provenance.package_version(root=repo)
+    assert before == _tree(repo)  # a tree without named entries keeps its git id
+
+    folder = repo / "sb3_slil" / "data" / "hyperparams"
+    zoo_config.write_entry(folder / "slil.yml", "Walker2d-v4-tuned", {"n_epochs": 5})
+    zoo_config.write_entry(folder / "gail.yml", "Walker2d-v4-tuned", {"n_epochs": 5}, header=GAIL_HEADER)
+    _git(repo, "add", "-A")
+    assert not provenance._dirty(repo)  # staged or not, named entries are not a change
+    _commit(repo)
+    assert _tree(repo) != before
+    assert provenance.package_version(root=repo) == before
+    assert provenance.renamed_version(_tree(repo), repo) == before
+
+    (folder / "slil.yml").write_text((folder / "slil.yml").read_text().replace("n_timesteps: 1000",
+                                                                                 "n_timesteps: 2000"))
+    assert provenance._dirty(repo)  # an entry read by env id is a change
+    _commit(repo)
+    assert provenance.package_version(root=repo) not in (before, _tree(repo))
+
+    changed = provenance.package_version(root=repo)
+    (repo / "sb3_slil" / "module.py").write_text("x = 1  # a comment is a change too\n")
+    assert provenance._dirty(repo)
+    _commit(repo)
+    assert provenance.package_version(root=repo) != changed
+
+
+def test_renamed_version_keeps_what_git_cannot_resolve(repo):
+    for version in ("abc1234+dirty", "unknown", "", "1234567"):
+        assert provenance.renamed_version(version, repo) == version
+
+
+def _store(tmp_path, rows):
+    store = ResultStore(tmp_path, "exp")
+    write_rows(store.path, rows)
+    return store
+
+
+def test_rekey_renames_rows_and_refuses_a_collision(tmp_path):
+    rows = [{"cell_id": "a", "package": "old", "env_steps": "10", "value": "1"},
+            {"cell_id": "a", "package": "old", "env_steps": "10", "value": "1.5"},  # two rows of an evaluation
+            {"cell_id": "b", "package": "new", "env_steps": "10", "value": "2"},
+            {"cell_id": "c", "package": "other", "env_steps": "10", "value": "3"}]
+    store = _store(tmp_path, rows)
+    assert store.rekey(lambda v: "new" if v == "old" else v) == {"old": "new"}
+    assert [r["package"] for r in store.rows()] == ["new", "new", "new", "other"]
+    assert store.done_ids("new") == {"a", "b"}
+
+    colliding = _store(tmp_path, [*rows, {**rows[0], "package": "new"}])  # cell a on file at both versions
+    before = colliding.path.read_text()
+    with pytest.raises(ValueError, match="cell a has rows of versions new, old"):
+        colliding.rekey(lambda v: "new" if v == "old" else v)
+    assert colliding.path.read_text() == before  # nothing written
+
+
+def test_sweep_rekey_packages_flag(tmp_path, monkeypatch, capsys):
+    import sweep
+
+    rows = [{"experiment": "smoke", "cell_id": "a", "package": "old", "env_steps": "10"}]
+    write_rows(tmp_path / "smoke.csv", rows)
+    monkeypatch.setattr(provenance, "renamed_version", lambda v, root=None: "new" if v == "old" else v)
+    monkeypatch.setenv("SB3_SLIL_SWEEP_PACKAGE", "new")
+    assert sweep.main(["smoke", "--rekey-packages", "--dry-run", "--results-dir", str(tmp_path)]) == 0
+    assert "rows of package old are now keyed new" in capsys.readouterr().err
+    assert [r["package"] for r in ResultStore(tmp_path, "smoke").rows()] == ["new"]
