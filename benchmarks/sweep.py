@@ -140,7 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--rekey-packages", action="store_true",
                         help="first rename the rows' package versions as runner.provenance.package_version names "
-                             "them now (after its definition changed), so rows of an equal package count as done")
+                             "them now (after its definition changed), so rows of an equal package count as done; "
+                             "it rewrites the CSV files, --dry-run or not")
     return parser
 
 

@@ -88,6 +88,7 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional
 
 from runner.cells import Cell
+from runner.provenance import NAMED_SUFFIX
 from runner.seeds import BLOCK, MAX_SEED, evaluation_env_seeds, training_env_seeds
 
 BENCHMARKS = Path(__file__).resolve().parent
@@ -466,13 +467,16 @@ def write_best(protocol: Protocol, study: Optional[str] = None, storage: Optiona
 
     from sb3_slil.common.zoo_config import hyperparams_file, write_entry
 
+    entry = entry or f"{protocol.task}{NAMED_SUFFIX}"
+    if not entry.endswith(NAMED_SUFFIX):  # an env id, or a key RL-Zoo could read as one: not a named entry
+        raise TuningError(f"--entry {entry!r}: a named entry's name ends in {NAMED_SUFFIX!r} (e.g. "
+                          f"{protocol.task}{NAMED_SUFFIX}), so that nothing reads it by env id")
     handle = open_study(protocol, study, storage, create=False)
     complete = handle.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     if not complete:
         raise TuningError(f"study {handle.study_name}: no complete trial yet")
     best = handle.best_trial
     done = counts(handle)
-    entry = entry or f"{protocol.task}-tuned"
     first, last = best.user_attrs["eval_env_seeds"]
     target = Path(path) if path is not None else hyperparams_file(protocol.method)
     trial_is = (f"one BC fit on {protocol.n_demonstrations or 'all'} demonstrations of {protocol.task}"
@@ -582,7 +586,7 @@ def main(argv=None) -> int:
             print(show(protocol, args.study, args.storage))
         else:
             path = write_best(protocol, args.study, args.storage, args.entry, args.force)
-            print(f"tune.py: wrote entry {args.entry or protocol.task + '-tuned'} into {path}")
+            print(f"tune.py: wrote entry {args.entry or protocol.task + NAMED_SUFFIX} into {path}")
         return 0
     except (TuningError, SLILInputError) as exc:
         print(f"tune.py: error: {exc}", file=sys.stderr)

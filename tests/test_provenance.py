@@ -73,9 +73,10 @@ def test_named_entries_leave_the_version_alone(repo):
 
     folder = repo / "sb3_slil" / "data" / "hyperparams"
     zoo_config.write_entry(folder / "slil.yml", "Walker2d-v4-tuned", {"n_epochs": 5})
+    assert not provenance._dirty(repo)  # as `tune.py write` leaves it: unstaged
     zoo_config.write_entry(folder / "gail.yml", "Walker2d-v4-tuned", {"n_epochs": 5}, header=GAIL_HEADER)
     _git(repo, "add", "-A")
-    assert not provenance._dirty(repo)  # staged or not, named entries are not a change
+    assert not provenance._dirty(repo)  # staged, a named-only file included
     _commit(repo)
     assert _tree(repo) != before
     assert provenance.package_version(root=repo) == before
@@ -132,3 +133,32 @@ def test_sweep_rekey_packages_flag(tmp_path, monkeypatch, capsys):
     assert sweep.main(["smoke", "--rekey-packages", "--dry-run", "--results-dir", str(tmp_path)]) == 0
     assert "rows of package old are now keyed new" in capsys.readouterr().err
     assert [r["package"] for r in ResultStore(tmp_path, "smoke").rows()] == ["new"]
+
+
+def test_what_is_not_a_named_entry_stays_in_the_version(repo):
+    folder = repo / "sb3_slil" / "data" / "hyperparams"
+    before = provenance.package_version(root=repo)
+    # a block under a key an env id could be is read by env id: it counts
+    zoo_config.write_entry(folder / "slil.yml", "Swimmer-v4", {"n_epochs": 5})
+    assert provenance._dirty(repo)
+    _commit(repo)
+    with_env_entry = provenance.package_version(root=repo)
+    assert with_env_entry != before
+
+    # a comment that looks like a block's first line, and a comment-only file: text as it is, no failure
+    (folder / "slil.yml").write_text((folder / "slil.yml").read_text() + "# >>> note: not a block\n")
+    (folder / "notes.yml").write_text("# only a comment\n")
+    _commit(repo)
+    assert provenance.package_version(root=repo) == _tree(repo)
+
+
+def test_a_rename_into_the_hyperparameters_folder_is_a_change(repo):
+    # a module whose text is a named entry only: at its new path it reads as nothing, so only its old path
+    # (the rename's source) shows the change
+    module = repo / "sb3_slil" / "module.py"
+    module.unlink()
+    zoo_config.write_entry(module, "Walker2d-v4-tuned", {"n_epochs": 5}, header=GAIL_HEADER)
+    _commit(repo)
+    _git(repo, "mv", "sb3_slil/module.py", "sb3_slil/data/hyperparams/module.yml")
+    assert "R  sb3_slil/module.py -> " in _git(repo, "status", "--porcelain")
+    assert provenance._dirty(repo)

@@ -181,3 +181,12 @@ def test_cli_refuses_bad_input_in_one_line(capsys):
     assert "SAC's PWIL is left out of the first pass" in capsys.readouterr().err
     assert tune.main(["run", "--method", "slil", "--timesteps", "0"]) == 2
     assert "timesteps must be a positive whole number" in capsys.readouterr().err
+
+
+def test_write_refuses_an_entry_name_an_env_id_could_be(tmp_path):
+    """A named entry is left out of the package version (runner.provenance), so it must never be read by env id."""
+    protocol = tune.Protocol("bc", TASK, 4, eval_episodes=2)
+    for name in ("Walker2d-v4", "Swimmer-v4", "mine"):
+        with pytest.raises(tune.TuningError, match="ends in '-tuned'"):
+            tune.write_best(protocol, storage=_storage(tmp_path), entry=name, path=tmp_path / "bc.yml")
+    assert not (tmp_path / "bc.yml").exists()

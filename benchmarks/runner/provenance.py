@@ -36,26 +36,30 @@ def _git(*args: str, root: Optional[Path] = None) -> str:
 #: the package's hyperparameters folder, relative to sb3_slil/: its files' named entries (tuned settings) are left
 #: out of the package version
 HYPERPARAMS = "data/hyperparams"
+#: how a named entry's key ends (``Walker2d-v4-tuned``): no env id does, so nothing reads such an entry by env id
+#: (``benchmarks/tune.py write`` refuses other names); a block under any other key stays in the version
+NAMED_SUFFIX = "-tuned"
 
 
 def without_named_entries(text: str) -> str:
-    """A hyperparameters file's ``text`` less every named entry (``Walker2d-v4-tuned``) that
+    """A hyperparameters file's ``text`` less every named entry (a key ending in :data:`NAMED_SUFFIX`) that
     ``sb3_slil.common.zoo_config.write_entry`` appended: the block from its ``# >>> NAME: `` line to its
     ``# <<< NAME`` line, with the blank line above it.  What is left is what a learner reads by env id.  Text with
-    no block comes back as it is; otherwise it ends in one newline, as it did before the first block was appended
-    (tests/test_provenance.py checks this against write_entry itself).
+    no such block comes back as it is; otherwise it ends in one newline, as it did before the first block was
+    appended (tests/test_provenance.py checks this against write_entry itself).
 
-    :raises ValueError: a block whose end line is missing."""
+    :raises ValueError: a named entry's block whose end line is missing."""
     lines = text.splitlines(keepends=True)
     kept: List[str] = []
     i = 0
     while i < len(lines):
         line = lines[i]
-        if not (line.startswith("# >>> ") and ": " in line):
+        key = line[len("# >>> "):].split(": ", 1)[0] if line.startswith("# >>> ") and ": " in line else ""
+        if not key.endswith(NAMED_SUFFIX):
             kept.append(line)
             i += 1
             continue
-        end = "# <<< " + line[len("# >>> "):].split(": ", 1)[0]
+        end = "# <<< " + key
         stop = next((j for j in range(i + 1, len(lines)) if lines[j].rstrip("\n") == end), None)
         if stop is None:
             raise ValueError(f"named entry block {line.strip()!r} has no line {end!r}")
@@ -66,12 +70,18 @@ def without_named_entries(text: str) -> str:
 
 
 def _implicit_settings(text: str) -> Optional[str]:
-    """:func:`without_named_entries`, or None where nothing but comments is left (a file of named entries only,
-    as gail.yml and bc.yml are)."""
+    """:func:`without_named_entries`, or None where nothing but comments is left of a file that had named entries
+    (a file of named entries only, as gail.yml and bc.yml are).  Text it cannot read (a cut block, broken YAML)
+    comes back whole, so that it counts as it is."""
     import yaml
 
-    rest = without_named_entries(text)
-    return rest if yaml.safe_load(rest) else None
+    try:
+        rest = without_named_entries(text)
+        if rest == text:
+            return text
+        return rest if yaml.safe_load(rest) else None
+    except (ValueError, yaml.YAMLError):
+        return text
 
 
 def _git_hash(kind: str, body: bytes) -> str:
@@ -91,7 +101,7 @@ def _tree_hash(entries: List[Tuple[str, str, str]]) -> str:
 
 def _ls_tree(tree: str, root: Optional[Path]) -> List[Tuple[str, str, str]]:
     entries = []
-    for line in _git("ls-tree", tree, root=root).splitlines():
+    for line in filter(None, _git("ls-tree", "-z", tree, root=root).split("\0")):  # -z: names unquoted
         meta, name = line.split("\t", 1)
         mode, _, oid = meta.split()
         entries.append((mode, name, oid))
@@ -130,7 +140,8 @@ def package_version(tree: str = "HEAD:sb3_slil", root: Optional[Path] = None) ->
         parent = folder.parent
         entries = [e for e in _ls_tree(f"{package}:{parent}" if str(parent) != "." else package, root)
                    if e[1] != folder.name]
-        oid = _tree_hash(entries + ([("040000", folder.name, oid)] if oid else []))
+        entries += [("040000", folder.name, oid)] if oid else []
+        oid = _tree_hash(entries) if entries or str(parent) == "." else None  # git keeps no empty folder
         folder = parent
     return oid[:7]
 
@@ -149,13 +160,28 @@ def renamed_version(version: str, root: Optional[Path] = None) -> str:
 def _dirty(root: Optional[Path] = None) -> bool:
     """Whether the working tree's ``sb3_slil/`` differs from HEAD's in anything but named entries."""
     root = root or _repository()
-    for line in _git("status", "--porcelain", "--untracked-files=no", "sb3_slil", root=root).splitlines():
-        path = line[3:].split(" -> ")[-1]
+    out = subprocess.run(["git", "status", "--porcelain=v1", "-z", "--untracked-files=no", "sb3_slil"], cwd=root,
+                         capture_output=True, text=True, check=True).stdout
+    records = out.split("\0")
+    paths, i = [], 0
+    while i < len(records):
+        record = records[i]
+        i += 1
+        if not record:
+            continue
+        paths.append(record[3:])
+        if record[0] in "RC" or record[1] in "RC":  # a rename or copy: its source path is the next record
+            paths.append(records[i])
+            i += 1
+    for path in paths:
         if not (path.startswith(f"sb3_slil/{HYPERPARAMS}/") and path.endswith(".yml")):
             return True
-        shown = subprocess.run(["git", "show", f"HEAD:{path}"], cwd=root, capture_output=True)
-        head = _implicit_settings(shown.stdout.decode()) if shown.returncode == 0 else None
-        work = _implicit_settings((root / path).read_text()) if (root / path).is_file() else None
+        try:
+            shown = subprocess.run(["git", "show", f"HEAD:{path}"], cwd=root, capture_output=True)
+            head = _implicit_settings(shown.stdout.decode()) if shown.returncode == 0 else None
+            work = _implicit_settings((root / path).read_text()) if (root / path).is_file() else None
+        except UnicodeDecodeError:
+            return True
         if head != work:
             return True
     return False
@@ -170,7 +196,7 @@ def code_version() -> Dict[str, str]:
     try:
         commit, package = _git("rev-parse", "--short", "HEAD"), package_version()
         dirty = _dirty()
-    except (OSError, subprocess.CalledProcessError):
+    except (OSError, subprocess.CalledProcessError, ValueError):  # ValueError: a file git holds is not UTF-8
         return {"commit": "unknown", "package": "unknown"}
     return {"commit": commit, "package": package + ("+dirty" if dirty else "")}
 

@@ -211,7 +211,8 @@ class ResultStore:
                     sources: Dict[Tuple[str, str], set] = {}
                     for row, new in zip(rows, changed, strict=True):
                         if row.get("cell_id"):
-                            sources.setdefault((row["cell_id"], new.get("package", "")), set()).add(row["package"])
+                            sources.setdefault((row["cell_id"], new.get("package", "")), set()).add(
+                                row.get("package", ""))
                     for (cell_id, version), olds in sources.items():
                         if len(olds) > 1:
                             olds = ", ".join(sorted(olds))
