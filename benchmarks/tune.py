@@ -75,12 +75,14 @@ neither cheap nor the same search.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import datetime
 import json
 import shutil
 import signal
 import sys
+import threading
 import time
 import warnings
 from functools import lru_cache
@@ -223,21 +225,56 @@ def trial_seed(number: int) -> int:
     return seed
 
 
+#: a trial's wall-clock limit in minutes (``run --trial-minutes``, the same for every method): a trial still
+#: training past it is pruned, so that it counts towards the budget of trials but costs no more.  RL-Zoo's PPO
+#: sampler draws learning rates up to 1 and 8-sample minibatches with up to 20 epochs: on this machine (2 cores,
+#: two trials at once) such SLIL trials ran 32-77 minutes and scored about 0, while the longest trial of GAIL's
+#: study took 17 minutes and SLIL's longest useful one (0.58) 36.  Trials before the limit existed kept running.
+TRIAL_MINUTES = 60.0
+
+
+class _TimeUp(Exception):
+    """The trial's wall-clock limit passed (raised by SIGALRM wherever the trial is)."""
+
+
+@contextlib.contextmanager
+def _time_limit(minutes: Optional[float]):
+    """Raise :class:`_TimeUp` in the block once ``minutes`` have passed (none: no limit).  Only the main thread
+    can take signals, so elsewhere (Optuna's ``n_jobs`` threads) there is no limit."""
+    if not minutes or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def time_up(_signum, _frame):
+        raise _TimeUp()
+
+    previous = signal.signal(signal.SIGALRM, time_up)
+    signal.setitimer(signal.ITIMER_REAL, minutes * 60)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def _progress(message: str) -> None:
     print(f"tune.py: {message}", flush=True)
 
 
 def objective(trial, protocol: Protocol, workdir_root: Path, keep: bool = False,
-              sample: Optional[Callable[..., Dict[str, Any]]] = None) -> float:
+              sample: Optional[Callable[..., Dict[str, Any]]] = None,
+              trial_minutes: Optional[float] = TRIAL_MINUTES) -> float:
     """Train and score one trial (the module docstring says how); its value is the last evaluation's scaled
     return.  Records as trial attributes: ``hyperparams`` (what ``make_learner`` got, JSON), ``seed`` (the cell
     seed), ``eval_env_seeds`` (first, last), ``train_env_seeds`` (every training env's seed), ``curve`` ((env
     steps, scaled return) per evaluation), ``mean_return``, ``train_s`` (the trial's seconds), ``learn_s``
-    (the runner's training seconds) and, for a pruned error, ``error``.
+    (the runner's training seconds), ``trial_minutes`` (its time limit) and, for a pruned error or a trial past
+    its time limit, ``error``.
 
     :param workdir_root: the trial's cell folder goes beneath it (deleted afterwards unless ``keep``).
     :param sample: ``sample(trial, method, task)`` -> hyperparameters; default :func:`sample_hyperparams`
         (tests shrink the learner through it).
+    :param trial_minutes: the trial is pruned once it has run this long (None: no limit); :data:`TRIAL_MINUTES`.
     """
     import optuna
 
@@ -247,14 +284,21 @@ def objective(trial, protocol: Protocol, workdir_root: Path, keep: bool = False,
     trial.set_user_attr("hyperparams", hyperparams)
     trial.set_user_attr("seed", seed)
     trial.set_user_attr("eval_env_seeds", [eval_seeds[0], eval_seeds[-1]])
+    trial.set_user_attr("trial_minutes", trial_minutes)
     start = time.perf_counter()
     workdir = Path(workdir_root) / f"trial-{trial.number}"
     try:
-        if protocol.method == "bc":
-            return _bc_trial(trial, protocol, hyperparams, seed, eval_seeds)
-        return _trained_trial(trial, protocol, hyperparams, seed, workdir, start)
+        with _time_limit(trial_minutes):
+            if protocol.method == "bc":
+                return _bc_trial(trial, protocol, hyperparams, seed, eval_seeds)
+            return _trained_trial(trial, protocol, hyperparams, seed, workdir, start)
     except optuna.TrialPruned:
         raise
+    except _TimeUp:
+        message = f"still training after {trial_minutes:g} minutes, the trials' time limit"
+        trial.set_user_attr("error", message)
+        _progress(f"trial {trial.number} pruned: {message}")
+        raise optuna.TrialPruned(message) from None
     except (AssertionError, ValueError) as exc:
         # RL-Zoo's rule (ExperimentManager.objective): a sampled setting that blows up (NaN actions from a wild
         # learning rate) or that the learner refuses is pruned, not a failure that stops the study
@@ -377,10 +421,10 @@ def counts(study) -> Dict[str, int]:
 def run(protocol: Protocol, n_trials: Optional[int] = None, max_total_trials: Optional[int] = None,
         study: Optional[str] = None, storage: Optional[str] = None, n_startup_trials: int = 10,
         sampler_seed: Optional[int] = None, keep: bool = False,
-        sample: Optional[Callable[..., Dict[str, Any]]] = None):
+        sample: Optional[Callable[..., Dict[str, Any]]] = None, trial_minutes: Optional[float] = TRIAL_MINUTES):
     """Add trials to the study: ``n_trials`` in this process, and (with ``max_total_trials``) none once the study
-    holds that many complete, pruned or running ones, as RL-Zoo's ``--n-trials`` and ``--max-total-trials``.
-    Returns the study."""
+    holds that many complete, pruned or running ones, as RL-Zoo's ``--n-trials`` and ``--max-total-trials``;
+    each trial pruned past ``trial_minutes`` (:data:`TRIAL_MINUTES`).  Returns the study."""
     from optuna.study import MaxTrialsCallback
     from optuna.trial import TrialState
 
@@ -412,7 +456,7 @@ def run(protocol: Protocol, n_trials: Optional[int] = None, max_total_trials: Op
               f"{', '.join(f'{v} {k}' for k, v in counts(handle).items())}; each trial {protocol.method} on "
               f"{protocol.task}, {protocol.n_demonstrations or 'all'} demonstrations, {protocol.timesteps:,} env "
               f"steps, evaluated at {', '.join(f'{p:,}' for p in protocol.evaluations)}")
-    handle.optimize(lambda trial: objective(trial, protocol, workdir_root, keep, sample),
+    handle.optimize(lambda trial: objective(trial, protocol, workdir_root, keep, sample, trial_minutes),
                     n_trials=n_trials if n_trials is not None or max_total_trials is not None else 1,
                     callbacks=callbacks, gc_after_trial=True)
     return handle
@@ -546,6 +590,9 @@ def build_parser() -> argparse.ArgumentParser:
     go.add_argument("--sampler-seed", type=int, help="seed of TPE (default: a fresh one, so that parallel "
                                                      "processes do not draw the same settings)")
     go.add_argument("--keep", action="store_true", help="keep each trial's cell folder")
+    go.add_argument("--trial-minutes", type=float, default=TRIAL_MINUTES,
+                    help=f"prune a trial still training after this many minutes (default {TRIAL_MINUTES:g}; keep "
+                         "it equal across the methods' studies)")
     commands.add_parser("show", parents=[shared], help="list the study's trials")
     write = commands.add_parser("write", parents=[shared], help="write the best trial into the method's "
                                                                 "hyperparameters file")
@@ -580,8 +627,10 @@ def main(argv=None) -> int:
                     raise TuningError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
             optuna.logging.get_logger("optuna").setLevel(logging.WARNING)  # our lines say it, shorter
             signal.signal(signal.SIGTERM, _stop)
+            if args.trial_minutes <= 0:
+                raise TuningError(f"--trial-minutes must be positive, got {args.trial_minutes:g}")
             run(protocol, args.n_trials, args.max_total_trials, args.study, args.storage, args.n_startup_trials,
-                args.sampler_seed, args.keep)
+                args.sampler_seed, args.keep, trial_minutes=args.trial_minutes)
         elif args.command == "show":
             print(show(protocol, args.study, args.storage))
         else:

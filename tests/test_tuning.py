@@ -190,3 +190,17 @@ def test_write_refuses_an_entry_name_an_env_id_could_be(tmp_path):
         with pytest.raises(tune.TuningError, match="ends in '-tuned'"):
             tune.write_best(protocol, storage=_storage(tmp_path), entry=name, path=tmp_path / "bc.yml")
     assert not (tmp_path / "bc.yml").exists()
+
+
+def test_a_trial_past_its_time_limit_is_pruned_and_counted(tmp_path):
+    protocol = tune.Protocol("pwil_ppo", TASK, 4, timesteps=256, eval_every=128, eval_episodes=2)
+    study = tune.run(protocol, n_trials=1, storage=_storage(tmp_path), sample=_tiny, sampler_seed=0,
+                     trial_minutes=0.2 / 60)  # building the learner alone takes longer
+    (trial,) = study.trials
+    assert trial.state == optuna.trial.TrialState.PRUNED
+    assert "still training after" in trial.user_attrs["error"] and trial.user_attrs["trial_minutes"] == 0.2 / 60
+    assert trial.user_attrs["train_s"] < 5  # cut at the limit (the whole trial takes longer)
+    assert tune.counts(study)["pruned"] == 1  # it counts towards --max-total-trials
+    import signal
+
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)  # the alarm is off again
