@@ -1,0 +1,202 @@
+"""``gail_goal``: what holds GAIL below the issue's goal on Walker2d (issue 30: "GAIL reaches >= 0.7 scaled return
+on Walker2d by 1M env steps ... or RESULTS shows with numbers which of the learner, the termination and the budget
+holds it back (each changed alone)").
+
+GAIL on Walker2d-v4 with 18 demonstrations, seeds 0-2, from one base with one thing changed at a time:
+
+- ``base``: the comparison's GAIL (``slil.yml``'s PPO settings, the task with fall termination), run to 2M env
+  steps, so its own curve gives the budget changed alone (500k, the comparison's budget; 1M, the goal's; 2M);
+- ``zoo-learner``: the learner changed alone, to RL-Zoo's tuned ``ppo.yml`` entry for Walker2d-v4 (the
+  ``learner_ceiling`` experiment's ``zoo_tuned``, the best PPO on the true reward there: 0.66 at 1M), 1M env
+  steps.  Its ``normalize: true`` normalizes observations and rewards: here the reward is GAIL's (GAILLearner puts
+  the policy's VecNormalize on top of imitation's reward wrapper);
+- ``no-termination``: the termination changed alone: trained on ``gym.make("Walker2d-v4",
+  terminate_when_unhealthy=False)`` (fixed 1000-step episodes, as ``seals/Walker2d-v0`` and ``imitation``'s
+  benchmarks have), evaluated on the standard task, 1M env steps.
+
+The report sets beside them the cells that other experiments already run: GAIL on its own tuned setting (its
+Optuna study's winner) from ``stability_budget``, the learner changed to that; and PPO on the true reward for both
+learners from ``learner_ceiling``, the most any reward could give each learner by 1M.  Evaluation as in the
+comparison (20 episodes every 50k env steps on env seeds no training used, true reward, deterministic policy,
+scaled return); a cell's number "at 1M" is its evaluation nearest 1M within 25k.  The 2M base cells keep their
+latest checkpoint in the repository (``benchmarks/results/gail_goal_state/``: commit it before a session ends).
+
+    python benchmarks/sweep.py gail_goal --dry-run
+    python benchmarks/sweep.py gail_goal --only variant=no-termination --workers 1
+    python benchmarks/sweep.py gail_goal --report-only
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from pathlib import Path
+from typing import Any, Dict, List
+
+from runner.cells import Cell
+from runner.experiments import Experiment
+from runner.experiments.comparison import EVAL_EVERY, N_EVAL
+
+NAME = "gail_goal"
+TASK, N_DEMONSTRATIONS, SEEDS = "Walker2d-v4", 18, (0, 1, 2)
+BASE_TIMESTEPS, TIMESTEPS = 2_000_000, 1_000_000
+#: what each variant changes from the base, in the report's words
+CHANGED = {"base": "nothing (slil.yml's PPO, fall termination)",
+           "zoo-learner": "the learner: RL-Zoo's tuned ppo.yml entry",
+           "no-termination": "the termination: trained without it (fixed 1000-step episodes)"}
+NO_TERMINATION = {"terminate_when_unhealthy": False}
+STATE_DIR = Path(__file__).resolve().parents[2] / "results" / "gail_goal_state"
+#: CPU seconds per env step for --dry-run before cells have finished: GAIL on slil.yml's settings took about
+#: 2.2 ms a step in imitation_protocol's estimate (its comparison cells); RL-Zoo's Walker2d entry (20 epochs of
+#: batch 32) was 1.9x slil.yml's PPO on the true reward (learner_ceiling's COST)
+SECONDS_PER_STEP = {"base": 2.2e-3, "no-termination": 2.2e-3, "zoo-learner": 3.4e-3}
+
+
+def zoo_learner_overrides() -> Dict[str, Any]:
+    """RL-Zoo's tuned Walker2d-v4 PPO as GAIL overrides: its algorithm arguments, ``n_envs`` and ``normalize``."""
+    from runner.experiments.learner_ceiling import learner_settings
+
+    policy, kwargs, n_envs, normalize = learner_settings("zoo_tuned", TASK)
+    if policy != "MlpPolicy" or "policy_kwargs" in kwargs or any(isinstance(v, str) for v in kwargs.values()):
+        # the installed rl_zoo3's entry has none of these; a later one would need them written as overrides
+        raise ValueError(f"RL-Zoo's ppo.yml entry for {TASK} has a policy, policy_kwargs or a schedule that "
+                         f"gail_goal does not map: {policy!r}, {kwargs!r}")
+    # VecNormalize's defaults for RL-Zoo's ``normalize: true``: observations and rewards (gamma follows PPO's)
+    full = {"norm_obs": True, "norm_reward": True, **{k: v for k, v in (normalize or {}).items() if k != "gamma"}}
+    return {**kwargs, "n_envs": n_envs, "normalize": full}
+
+
+def overrides_of(variant: str) -> Dict[str, Any]:
+    if variant == "base":
+        return {}
+    if variant == "zoo-learner":
+        return zoo_learner_overrides()
+    if variant == "no-termination":
+        return {"env_kwargs": dict(NO_TERMINATION)}
+    raise ValueError(f"unknown gail_goal variant {variant!r}; known: {', '.join(CHANGED)}")
+
+
+@functools.lru_cache(maxsize=None)
+def _variant_keys() -> Dict[str, str]:
+    # RL-Zoo's file is read once, not once per row
+    return {json.dumps(overrides_of(name), sort_keys=True): name for name in CHANGED}
+
+
+def variant_of(overrides: Dict[str, Any]) -> str:
+    """The variant a cell's (or a row's) overrides are; "other" for none of today's."""
+    return _variant_keys().get(json.dumps(overrides, sort_keys=True), "other")
+
+
+def grid() -> List[Cell]:
+    # the 2M base cells first, so that two workers run one beside the 1M cells; then seed by seed
+    cells = [Cell.make(NAME, TASK, "gail", N_DEMONSTRATIONS, seed, BASE_TIMESTEPS) for seed in SEEDS]
+    for seed in SEEDS:
+        cells += [Cell.make(NAME, TASK, "gail", N_DEMONSTRATIONS, seed, TIMESTEPS, overrides_of(name))
+                  for name in ("no-termination", "zoo-learner")]
+    return cells
+
+
+def variant(cell: Cell) -> str:
+    return variant_of(dict(cell.kwargs))
+
+
+def budget(cell: Cell) -> float:
+    """A cell's estimated CPU seconds (``seconds_per_step`` is 1)."""
+    return cell.timesteps * SECONDS_PER_STEP.get(variant(cell), SECONDS_PER_STEP["base"])
+
+
+def run(cell: Cell, workdir: Path) -> List[Dict]:
+    from runner.repository_state import train_keeping_state
+    from runner.train import train_learner_cell
+
+    if cell.timesteps > TIMESTEPS:  # outlives a session's machine beside another job
+        rows = train_keeping_state(cell, workdir, EVAL_EVERY, N_EVAL, STATE_DIR)
+    else:
+        rows = train_learner_cell(cell, workdir, EVAL_EVERY, N_EVAL)
+    return [{**row, "variant": variant(cell)} for row in rows]
+
+
+def check_override(key, value) -> None:
+    raise ValueError(f"gail_goal's variants are its settings; it takes no --set (got {key!r})")
+
+
+# ---------------------------------------------------------------------------------------------- report
+def _line(label: str, changed: str, members: List[tuple], goal_steps: int, is_gail: bool = True) -> str:
+    """One table line: a group of (seed, curve) with its numbers at 500k, 1M and 2M env steps, and whether it
+    meets the goal (GAIL's rows, all seeds there)."""
+    import numpy as np
+
+    from runner.experiments.stability import GAIL_GOAL, at_steps, seed_summary
+    from runner.reporting import mean_std
+
+    finals = [seed_summary(curve)["final"] for _, curve in members]
+    at = {s: [v for v in (at_steps(c, s) for _, c in members) if v is not None]
+          for s in (500_000, goal_steps, 2_000_000)}
+    goal = (("met" if np.mean(at[goal_steps]) >= GAIL_GOAL else "not met")
+            if is_gail and len(at[goal_steps]) == len(SEEDS) else "—")
+    at_2m = mean_std(at[2_000_000]) if at[2_000_000] else "—"
+    return (f"| {label} | {changed} | {', '.join(sorted(str(s) for s, _ in members))} | "
+            f"{mean_std(at[500_000])} | {mean_std(at[goal_steps])} | {at_2m} | {mean_std(finals)} | {goal} |")
+
+
+def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
+    from runner.experiments.stability import BUDGET, GAIL_GOAL, GAIL_GOAL_STEPS, _cells, _read, setting_name
+    from runner.reporting import plot_curves, write_section
+    from runner.repository_state import progress_lines
+
+    results_dir = Path(results_dir)
+    rows = [r for r in rows if r.get("cell_id") and r.get("experiment", NAME) == NAME]
+    lines = [f"![GAIL with one thing changed at a time]({NAME}.png)", ""] if rows else []
+    lines += [f"GAIL on {TASK}, {N_DEMONSTRATIONS} demonstrations, seeds 0-2, one thing changed at a time from "
+              f"the comparison's GAIL; the issue's goal: ≥ {GAIL_GOAL} scaled return by {GAIL_GOAL_STEPS:,} env "
+              f"steps (mean over 3 seeds). Evaluations: {N_EVAL} episodes every {EVAL_EVERY:,} env steps on env "
+              "seeds no training used, true reward on the standard task, deterministic policy; 'at N' is the "
+              "evaluation nearest N env steps, 'final' each seed's mean of its last 3; mean ± std over seeds. "
+              "Rows from other experiments are marked by their name.", "",
+              "| cells | changed from the base | seeds | at 500k | at 1M | at 2M | final | goal |",
+              "|---|---|---|---:|---:|---:|---:|---|"]
+    groups: Dict[tuple, List[tuple]] = {}
+    for (_, package, seed, overrides), curve in _cells(rows).items():
+        groups.setdefault((variant_of(json.loads(overrides)), package), []).append((seed, curve))
+    order = list(CHANGED) + ["other"]
+    for (name, package), members in sorted(groups.items(), key=lambda kv: (order.index(kv[0][0]), kv[0][1])):
+        lines.append(_line(f"{name} (`{package}`)", CHANGED.get(name, "an older setting"), members,
+                           GAIL_GOAL_STEPS))
+    for (method, package, seed, overrides), curve in _cells(_read(results_dir, BUDGET)).items():
+        if method == "gail":
+            groups.setdefault(("study winner", package, setting_name(method, json.loads(overrides))),
+                              []).append((seed, curve))
+    for key, members in sorted((k, v) for k, v in groups.items() if k[0] == "study winner"):
+        lines.append(_line(f"stability_budget, GAIL on {key[2]} (`{key[1]}`)",
+                           "the learner: GAIL's own Optuna study's winner", members, GAIL_GOAL_STEPS))
+    ceiling: Dict[str, List[tuple]] = {}
+    # stability's _cells keys by method and seed, not task: Walker2d's rows only
+    walker = [r for r in _read(results_dir, "learner_ceiling") if r["task"] == TASK]
+    for (method, _, seed, _), curve in _cells(walker).items():
+        ceiling.setdefault(method, []).append((seed, curve))
+    for method, members in sorted(ceiling.items()):
+        lines.append(_line(f"learner_ceiling, PPO {method}", "no imitation: PPO on the true reward", members,
+                           GAIL_GOAL_STEPS, is_gail=False))
+    if not rows:
+        lines.append("| — | not run yet | | | | | | |")
+    running = progress_lines(STATE_DIR)
+    if running:
+        lines += ["", "Cells with state in the repository (`benchmarks/results/gail_goal_state/`):", "", *running]
+    labelled = [{**r, "method": variant_of(json.loads(r.get("overrides") or "{}"))} for r in rows]
+    plot_curves(labelled, results_dir / f"{NAME}.png", [TASK], list(CHANGED),
+                panel_title=lambda task, n: f"GAIL, {task}, {n} demonstrations: one change at a time")
+    from runner.experiments import get
+    from runner.reporting import cost_lines
+
+    lines += ["", "CPU cost of the finished cells against `--dry-run`'s estimate before any had finished:", "",
+              *cost_lines(rows, get(NAME)), "",
+              f"The zoo-learner's overrides: `{json.dumps(zoo_learner_overrides(), sort_keys=True)}`."]
+    write_section(NAME, "GAIL against the goal: the learner, the termination and the budget, each changed alone "
+                  "(issue 30)", lines, path=results_dir / "RESULTS.md")
+
+
+EXPERIMENTS = [
+    Experiment(NAME, grid, run, report, check_override, seconds_per_step=1.0,
+               description=f"GAIL on {TASK}: learner, termination and budget each changed alone (issue 30's goal)",
+               budget=budget, variant=variant),
+]

@@ -1,0 +1,111 @@
+"""``gail_goal`` (issue 30's GAIL goal): the grid changes one thing at a time from the comparison's GAIL, the
+learner variant builds the GAIL it names (RL-Zoo's tuned PPO, rewards normalized on top of GAIL's reward), a tiny
+cell runs through the real path, and the report reads each variant and the other experiments' reference cells."""
+
+import json
+
+import pytest
+
+import sweep  # benchmarks/sweep.py (pytest's pythonpath has benchmarks/)
+from runner.cells import Cell
+from runner.experiments import gail_goal
+from runner.reporting import write_rows
+
+
+def test_grid_changes_one_thing_at_a_time(capsys):
+    cells = gail_goal.grid()
+    assert [(gail_goal.variant(c), c.seed, c.timesteps) for c in cells] == [
+        ("base", 0, 2_000_000), ("base", 1, 2_000_000), ("base", 2, 2_000_000),
+        *[(v, s, 1_000_000) for s in (0, 1, 2) for v in ("no-termination", "zoo-learner")]]
+    assert all(c.task == "Walker2d-v4" and c.method == "gail" and c.n_demonstrations == 18 for c in cells)
+    base, noterm, zoo = cells[0], cells[3], cells[4]
+    assert base.kwargs == {} and noterm.kwargs == {"env_kwargs": {"terminate_when_unhealthy": False}}
+    # RL-Zoo 2.x's Walker2d-v4 entry (learner_ceiling's zoo_tuned), all of it and nothing else
+    assert zoo.kwargs == {"batch_size": 32, "n_steps": 512, "gamma": 0.99, "learning_rate": 5.05041e-05,
+                          "ent_coef": 0.000585045, "clip_range": 0.1, "n_epochs": 20, "gae_lambda": 0.95,
+                          "max_grad_norm": 1, "vf_coef": 0.871923, "n_envs": 1,
+                          "normalize": {"norm_obs": True, "norm_reward": True}}
+    assert gail_goal.variant_of({"learning_rate": 1e-3}) == "other"
+    assert sweep.main([gail_goal.NAME, "--dry-run"]) == 0
+    assert "9 cells: 0 done, 9 pending" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="takes no --set"):
+        gail_goal.check_override("learning_rate", 1e-3)
+
+
+def test_the_zoo_learner_builds_rl_zoos_ppo_and_normalizes_gails_reward():
+    from runner.train import env_kwargs_of, learner_of, training_env
+    from sb3_slil.baselines import env_settings, make_learner
+
+    cell = gail_goal.grid()[4]
+    method, kwargs = learner_of(cell)
+    n_envs, normalize = env_settings(method, cell.task, **kwargs)
+    assert normalize == {"norm_obs": True, "norm_reward": True, "gamma": 0.99}
+    venv = training_env(cell.task, n_envs, normalize, 0, env_kwargs_of(cell))
+    learner = make_learner(method, venv, n_demonstrations=18, seed=0, device="cpu", **kwargs)
+    ppo = learner.gen_algo
+    assert (ppo.n_steps, ppo.batch_size, ppo.n_epochs, ppo.clip_range(1.0)) == (512, 32, 20, 0.1)
+    assert ppo.learning_rate == pytest.approx(5.05041e-05)
+    assert learner.normalizer.norm_reward and learner.normalizer.norm_obs
+    # the reward VecNormalize scales is GAIL's: it sits on top of imitation's reward wrapper
+    assert learner.normalizer.venv is learner.trainer.venv_wrapped
+    venv.close()
+
+
+def test_a_tiny_no_termination_cell_runs_through_the_real_path(monkeypatch, tmp_path):
+    monkeypatch.setattr(gail_goal, "EVAL_EVERY", 64)
+    monkeypatch.setattr(gail_goal, "N_EVAL", 1)
+    tiny = {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [8]},
+            "demo_batch_size": 64, "n_disc_updates_per_round": 1}
+    cell = Cell.make(gail_goal.NAME, "Hopper-v4", "gail", 2, 0, 128,
+                     {**tiny, "env_kwargs": dict(gail_goal.NO_TERMINATION)})
+    rows = gail_goal.run(cell, tmp_path / "cell")
+    assert [r["env_steps"] for r in rows] == [64, 128]
+    assert {r["variant"] for r in rows} == {"other"}  # tiny settings are none of the grid's variants
+    # a 2M-like cell (longer than TIMESTEPS) keeps its state in the repository folder
+    monkeypatch.setattr(gail_goal, "TIMESTEPS", 64)
+    monkeypatch.setattr(gail_goal, "STATE_DIR", tmp_path / "state")
+    gail_goal.run(Cell.make(gail_goal.NAME, "Hopper-v4", "gail", 2, 0, 128, tiny), tmp_path / "long-pkg")
+    assert (tmp_path / "state" / "long-pkg" / "latest").is_file()
+
+
+def _curve(experiment, method, seed, values, overrides=None, task="Walker2d-v4", package="p"):
+    cell = Cell.make(experiment, task, method, 18 if method == "gail" else 0, seed, 50_000 * len(values),
+                     overrides or {})
+    return [{**cell.columns(), "package": package, "date": "2026-12-20T10:00:00",
+             "env_steps": str(50_000 * (i + 1) + 512), "scaled_return": str(v), "mean_return": str(v * 5000),
+             "mean_length": "900", "eval_episodes": "20", "std_return": "1"} for i, v in enumerate(values)]
+
+
+def test_report_lines_up_the_variants_and_the_reference_cells(tmp_path):
+    rows, budget, ceiling = [], [], []
+    for seed in (0, 1, 2):
+        rows += _curve(gail_goal.NAME, "gail", seed, [0.1] * 10 + [0.2] * 10 + [0.3 + 0.1 * seed] * 20)
+        rows += _curve(gail_goal.NAME, "gail", seed, [0.5] * 20, gail_goal.overrides_of("no-termination"))
+        rows += _curve(gail_goal.NAME, "gail", seed, [0.8] * 20, gail_goal.overrides_of("zoo-learner"))
+        budget += _curve("stability_budget", "gail", seed, [0.15] * 40, {"learning_rate": 1e-5})
+        ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.66] * 20)
+        ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.3] * 20, task="Hopper-v4")
+    write_rows(tmp_path / "gail_goal.csv", rows)
+    write_rows(tmp_path / "stability_budget.csv", budget)
+    write_rows(tmp_path / "learner_ceiling.csv", ceiling)
+    assert sweep.main([gail_goal.NAME, "--report-only", "--results-dir", str(tmp_path)]) == 0
+    text = (tmp_path / "RESULTS.md").read_text()
+    table = [line for line in text.splitlines()
+             if line.startswith("| ") and ("`p`" in line or "learner_ceiling" in line)]
+    assert table[0] == ("| base (`p`) | nothing (slil.yml's PPO, fall termination) | 0, 1, 2 | 0.10 ± 0.00 | "
+                        "0.20 ± 0.00 | 0.40 ± 0.08 | 0.40 ± 0.08 | not met |")
+    assert table[1].startswith("| zoo-learner (`p`) |") and table[1].endswith(
+        "| 0.80 ± 0.00 | 0.80 ± 0.00 | — | 0.80 ± 0.00 | met |")
+    assert table[2].startswith("| no-termination (`p`) |") and table[2].endswith("| 0.50 ± 0.00 | not met |")
+    assert table[3].startswith("| stability_budget, GAIL on an older entry (`p`) |")
+    # Walker2d's ceiling only: the Hopper rows are another task
+    assert [line for line in table if "learner_ceiling" in line] == [
+        "| learner_ceiling, PPO zoo_tuned | no imitation: PPO on the true reward | 0, 1, 2 | 0.66 ± 0.00 | "
+        "0.66 ± 0.00 | — | 0.66 ± 0.00 | — |"]
+    assert json.dumps(gail_goal.zoo_learner_overrides(), sort_keys=True) in text
+    assert (tmp_path / "gail_goal.png").is_file()
+
+
+def test_report_says_not_run_yet_without_rows(tmp_path):
+    assert sweep.main([gail_goal.NAME, "--report-only", "--results-dir", str(tmp_path)]) == 0
+    assert "not run yet" in (tmp_path / "RESULTS.md").read_text()
