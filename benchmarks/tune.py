@@ -503,10 +503,15 @@ WHY_NO_ZOO_CONFIG = {"kde": "RL-Zoo's --algo kde reads slil.yml.",
 
 
 def write_best(protocol: Protocol, study: Optional[str] = None, storage: Optional[str] = None,
-               entry: Optional[str] = None, force: bool = False, path: Optional[Path] = None) -> Path:
+               entry: Optional[str] = None, force: bool = False, path: Optional[Path] = None,
+               trial: Optional[int] = None, reason: Optional[str] = None) -> Path:
     """Write the study's best complete trial as entry ``entry`` (default ``<task>-tuned``) of the method's
     hyperparameters file (or ``path``), and link a new file into the repository's hyperparams/.  Returns the
-    file."""
+    file.
+
+    :param trial: write this complete trial instead of the best; ``reason`` (required then) goes into the
+        entry's comment beside the best trial's number and value, so a reader sees what was passed over and why
+        (e.g. a trial within the evaluation's noise of the best at a tenth of its cost)."""
     from optuna.trial import TrialState
 
     from sb3_slil.common.zoo_config import hyperparams_file, write_entry
@@ -519,7 +524,16 @@ def write_best(protocol: Protocol, study: Optional[str] = None, storage: Optiona
     complete = handle.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     if not complete:
         raise TuningError(f"study {handle.study_name}: no complete trial yet")
-    best = handle.best_trial
+    best = top = handle.best_trial
+    if trial is not None and trial != top.number:
+        chosen = [t for t in complete if t.number == trial]
+        if not chosen:
+            raise TuningError(f"study {handle.study_name}: --trial {trial} is not a complete trial (complete: "
+                              f"{', '.join(str(t.number) for t in complete)})")
+        if not (reason or "").strip():
+            raise TuningError(f"--trial {trial} is not the best trial ({top.number}, {top.value:.3f}): say why "
+                              "with --reason, which goes into the entry's comment")
+        best = chosen[0]
     done = counts(handle)
     first, last = best.user_attrs["eval_env_seeds"]
     target = Path(path) if path is not None else hyperparams_file(protocol.method)
@@ -532,6 +546,9 @@ def write_best(protocol: Protocol, study: Optional[str] = None, storage: Optiona
                f"Trial {best.number}: scaled return {best.value:.3f} on {protocol.eval_episodes} deterministic "
                f"episodes with the true reward,",
                f"env seeds {first}-{last}, which no training used."]
+    if best is not top:
+        comment[0] = comment[0].replace("the best of", "chosen from", 1)
+        comment += [f"Not the best trial: trial {top.number} scored {top.value:.3f}. Why: {reason.strip()}"]
     if protocol.method != "bc":
         comment.append("Over the task's slil.yml entry as it was then"
                        + ("." if protocol.method in WHY_NO_ZOO_CONFIG else
@@ -598,6 +615,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                                 "hyperparameters file")
     write.add_argument("--entry", help="the entry's name (default <task>-tuned)")
     write.add_argument("--force", action="store_true", help="replace an entry written before")
+    write.add_argument("--trial", type=int, help="write this complete trial instead of the best (needs --reason)")
+    write.add_argument("--reason", help="why --trial is not the best one (goes into the entry's comment)")
     return parser
 
 
@@ -634,7 +653,8 @@ def main(argv=None) -> int:
         elif args.command == "show":
             print(show(protocol, args.study, args.storage))
         else:
-            path = write_best(protocol, args.study, args.storage, args.entry, args.force)
+            path = write_best(protocol, args.study, args.storage, args.entry, args.force, trial=args.trial,
+                              reason=args.reason)
             print(f"tune.py: wrote entry {args.entry or protocol.task + NAMED_SUFFIX} into {path}")
         return 0
     except (TuningError, SLILInputError) as exc:

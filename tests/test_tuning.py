@@ -176,6 +176,28 @@ def test_a_method_without_a_file_gets_one_for_its_named_entries(tmp_path):
     assert learner.n_epochs == entry["n_epochs"] and learner.batch_size == entry["batch_size"]
 
 
+@HAND_MADE
+def test_a_chosen_trial_is_written_with_the_best_and_the_reason_in_its_comment(tmp_path):
+    protocol = tune.Protocol("bc", TASK, 4)
+    storage = _storage(tmp_path)
+    study = _finished_study(protocol, storage, "bc", [0.5, 0.9, 0.85])
+    path = tmp_path / "bc.yml"
+    with pytest.raises(tune.TuningError, match="not the best trial .1, 0.900.: say why with --reason"):
+        tune.write_best(protocol, storage=storage, path=path, trial=2)
+    with pytest.raises(tune.TuningError, match="--trial 7 is not a complete trial .complete: 0, 1, 2."):
+        tune.write_best(protocol, storage=storage, path=path, trial=7, reason="x")
+    assert not path.exists()
+    tune.write_best(protocol, storage=storage, path=path, trial=2, reason="within noise, a tenth of the cost")
+    text = path.read_text()
+    assert "Tuned " in text and "chosen from 3 complete and 0 pruned trials" in text
+    assert "Trial 2: scaled return 0.850" in text
+    assert "Not the best trial: trial 1 scored 0.900. Why: within noise, a tenth of the cost" in text
+    assert entry_hyperparams("bc", f"{TASK}-tuned", path=path) == study.trials[2].user_attrs["hyperparams"]
+    # the best trial itself needs no reason, and its comment names no other
+    tune.write_best(protocol, storage=storage, path=path, entry=f"{TASK}-best-tuned", trial=1)
+    assert text.count("Not the best") == path.read_text().count("Not the best") == 1
+
+
 def test_cli_refuses_bad_input_in_one_line(capsys):
     assert tune.main(["run", "--method", "pwil"]) == 2
     assert "SAC's PWIL is left out of the first pass" in capsys.readouterr().err
