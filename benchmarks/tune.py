@@ -82,6 +82,7 @@ import json
 import shutil
 import signal
 import sys
+import textwrap
 import threading
 import time
 import warnings
@@ -548,7 +549,8 @@ def write_best(protocol: Protocol, study: Optional[str] = None, storage: Optiona
                f"env seeds {first}-{last}, which no training used."]
     if best is not top:
         comment[0] = comment[0].replace("the best of", "chosen from", 1)
-        comment += [f"Not the best trial: trial {top.number} scored {top.value:.3f}. Why: {reason.strip()}"]
+        comment += textwrap.wrap(f"Not the best trial: trial {top.number} scored {top.value:.3f}. Why: "
+                                 f"{reason.strip()}", 110)
     if protocol.method != "bc":
         comment.append("Over the task's slil.yml entry as it was then"
                        + ("." if protocol.method in WHY_NO_ZOO_CONFIG else

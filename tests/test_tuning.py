@@ -191,7 +191,7 @@ def test_a_chosen_trial_is_written_with_the_best_and_the_reason_in_its_comment(t
     text = path.read_text()
     assert "Tuned " in text and "chosen from 3 complete and 0 pruned trials" in text
     assert "Trial 2: scaled return 0.850" in text
-    assert "Not the best trial: trial 1 scored 0.900. Why: within noise, a tenth of the cost" in text
+    assert "# Not the best trial: trial 1 scored 0.900. Why: within noise, a tenth of the cost\n" in text
     assert entry_hyperparams("bc", f"{TASK}-tuned", path=path) == study.trials[2].user_attrs["hyperparams"]
     # the best trial itself needs no reason, and its comment names no other
     tune.write_best(protocol, storage=storage, path=path, entry=f"{TASK}-best-tuned", trial=1)

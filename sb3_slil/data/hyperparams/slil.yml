@@ -65,3 +65,64 @@ Ant-v4:
 Humanoid-v4:
   <<: *slil-defaults
   n_timesteps: !!float 2e6
+
+# >>> Walker2d-v4-best-tuned: written by `python benchmarks/tune.py write` (--force); rewrite it the same way, not by hand
+# Tuned 2026-12-20: the best of 15 complete and 5 pruned trials of study slil-Walker2d-v4-n4
+# (sqlite:///benchmarks/results/studies/slil-Walker2d-v4-n4.db), each 200,000 env steps on Walker2d-v4 with 4 demonstrations.
+# Trial 22: scaled return 0.953 on 10 deterministic episodes with the true reward,
+# env seeds 1522000-1522009, which no training used.
+# Over the task's slil.yml entry as it was then; the Walker2d-v4 entry above is unchanged.
+Walker2d-v4-best-tuned:
+  batch_size: 8
+  bc_batch_size: 64
+  bc_coef: 1.408727559901598
+  clip_range: 0.3
+  ent_coef: 0.0005599849551098317
+  gae_lambda: 0.8
+  gamma: 0.99
+  lambda_gate: 1
+  learning_rate: 0.0005909070690501177
+  max_grad_norm: 0.8
+  n_envs: 1
+  n_epochs: 10
+  n_steps: 8
+  n_timesteps: 1000000.0
+  normalize: '{''norm_obs'': True, ''norm_reward'': False}'
+  policy: MlpPolicy
+  policy_kwargs: 'dict(net_arch={''pi'': [64, 64], ''vf'': [64, 64]}, activation_fn=nn.Tanh, ortho_init=False, log_std_init=-0.6604417481433805)'
+  reward: soft
+  vf_coef: 0.055893604670454
+# <<< Walker2d-v4-best-tuned
+
+# >>> Walker2d-v4-tuned: written by `python benchmarks/tune.py write` (--force); rewrite it the same way, not by hand
+# Tuned 2026-12-20: chosen from 15 complete and 5 pruned trials of study slil-Walker2d-v4-n4
+# (sqlite:///benchmarks/results/studies/slil-Walker2d-v4-n4.db), each 200,000 env steps on Walker2d-v4 with 4 demonstrations.
+# Trial 15: scaled return 0.897 on 10 deterministic episodes with the true reward,
+# env seeds 1515000-1515009, which no training used.
+# Not the best trial: trial 22 scored 0.953. Why: trial 22's lead (0.953 against 0.897) is inside one
+# evaluation's noise: 10 episodes of one training seed, and trial 22's own evaluations went 0.63, 0.57, 0.47,
+# 0.95 at 50k-200k. It trains on 8-step rollouts with 8-sample batches, 43.8 minutes a trial against trial 15's
+# 4.3, so every SLIL cell of the stability study and the tuned comparison would cost about ten times as much.
+# Choosing trial 15 can only hold SLIL back, not the baselines. Trial 22 is the entry Walker2d-v4-best-tuned.
+# Over the task's slil.yml entry as it was then; the Walker2d-v4 entry above is unchanged.
+Walker2d-v4-tuned:
+  batch_size: 512
+  bc_batch_size: 64
+  bc_coef: 0.5651277460472452
+  clip_range: 0.3
+  ent_coef: 6.528546685490193e-05
+  gae_lambda: 0.8
+  gamma: 0.99
+  lambda_gate: 2
+  learning_rate: 0.00039575098751056236
+  max_grad_norm: 2
+  n_envs: 1
+  n_epochs: 10
+  n_steps: 512
+  n_timesteps: 1000000.0
+  normalize: '{''norm_obs'': True, ''norm_reward'': False}'
+  policy: MlpPolicy
+  policy_kwargs: 'dict(net_arch={''pi'': [64, 64], ''vf'': [64, 64]}, activation_fn=nn.Tanh, ortho_init=False, log_std_init=-1.538327739106208)'
+  reward: soft
+  vf_coef: 0.47828775082616654
+# <<< Walker2d-v4-tuned
