@@ -234,8 +234,11 @@ def trial_seed(number: int) -> int:
 TRIAL_MINUTES = 60.0
 
 
-class _TimeUp(Exception):
-    """The trial's wall-clock limit passed (raised by SIGALRM wherever the trial is)."""
+class _TimeUp(BaseException):
+    """The trial's wall-clock limit passed (raised by SIGALRM wherever the trial is).  A BaseException, as
+    KeyboardInterrupt is, so that no ``except Exception`` on the way (a file reader that turns any error into
+    a one-line input error) takes it for an error of its own: under load the alarm once fired while the
+    demonstrations were being read, and the trial failed as a bad file instead of being pruned."""
 
 
 @contextlib.contextmanager
@@ -526,6 +529,9 @@ def write_best(protocol: Protocol, study: Optional[str] = None, storage: Optiona
     if not complete:
         raise TuningError(f"study {handle.study_name}: no complete trial yet")
     best = top = handle.best_trial
+    if (reason or "").strip() and trial in (None, top.number):
+        raise TuningError(f"--reason explains a --trial other than the best ({top.number}); without one it would "
+                          "be dropped")
     if trial is not None and trial != top.number:
         chosen = [t for t in complete if t.number == trial]
         if not chosen:

@@ -4,6 +4,7 @@ cell runs through the real path, and the report reads each variant and the other
 
 import json
 
+import numpy as np
 import pytest
 
 import sweep  # benchmarks/sweep.py (pytest's pythonpath has benchmarks/)
@@ -61,11 +62,37 @@ def test_a_tiny_no_termination_cell_runs_through_the_real_path(monkeypatch, tmp_
     rows = gail_goal.run(cell, tmp_path / "cell")
     assert [r["env_steps"] for r in rows] == [64, 128]
     assert {r["variant"] for r in rows} == {"other"}  # tiny settings are none of the grid's variants
+    from runner.train import last_checkpoint, reopen_learner
+
+    learner = reopen_learner(cell, last_checkpoint(tmp_path / "cell"), seed=0)
+    assert [e._terminate_when_unhealthy for e in learner.env.get_attr("unwrapped")] == [False]
+    learner.env.close()
     # a 2M-like cell (longer than TIMESTEPS) keeps its state in the repository folder
     monkeypatch.setattr(gail_goal, "TIMESTEPS", 64)
     monkeypatch.setattr(gail_goal, "STATE_DIR", tmp_path / "state")
     gail_goal.run(Cell.make(gail_goal.NAME, "Hopper-v4", "gail", 2, 0, 128, tiny), tmp_path / "long-pkg")
     assert (tmp_path / "state" / "long-pkg" / "latest").is_file()
+
+
+def test_a_reopened_gail_chunk_keeps_its_reward_normalization(tmp_path):
+    """With norm_reward (the zoo learner's), each chunk's reopened GAIL must go on with the return statistics
+    its checkpoint saved, not start them over (GAIL's own zip keeps the observation statistics only)."""
+    from runner.train import last_checkpoint, reopen_learner, train_learner_cell
+
+    cell = Cell.make(gail_goal.NAME, "Hopper-v4", "gail", 2, 0, 64,
+                     {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [8]},
+                      "demo_batch_size": 64, "n_disc_updates_per_round": 1,
+                      "normalize": {"norm_obs": True, "norm_reward": True}})
+    train_learner_cell(cell, tmp_path, 64, 1)
+    checkpoint = last_checkpoint(tmp_path)
+    with np.load(checkpoint / "vecnormalize.npz") as saved:
+        ret_count, ret_var = float(saved["ret_count"]), saved["ret_var"].copy()
+    assert ret_count > 1  # 64 env steps of GAIL's reward went into them
+    learner = reopen_learner(cell, checkpoint, seed=0)
+    normalizer = learner.get_vec_normalize_env()
+    assert normalizer.norm_reward and normalizer.ret_rms.count == ret_count
+    np.testing.assert_array_equal(normalizer.ret_rms.var, ret_var)
+    learner.env.close()
 
 
 def _curve(experiment, method, seed, values, overrides=None, task="Walker2d-v4", package="p"):
@@ -76,32 +103,57 @@ def _curve(experiment, method, seed, values, overrides=None, task="Walker2d-v4",
              "mean_length": "900", "eval_episodes": "20", "std_return": "1"} for i, v in enumerate(values)]
 
 
-def test_report_lines_up_the_variants_and_the_reference_cells(tmp_path):
+def test_report_lines_up_the_variants_and_the_reference_cells(monkeypatch, tmp_path):
+    from runner.experiments import stability
+
+    monkeypatch.setattr(stability, "setting", lambda method: (stability.ENTRY, {"learning_rate": 1e-5}))
     rows, budget, ceiling = [], [], []
     for seed in (0, 1, 2):
         rows += _curve(gail_goal.NAME, "gail", seed, [0.1] * 10 + [0.2] * 10 + [0.3 + 0.1 * seed] * 20)
         rows += _curve(gail_goal.NAME, "gail", seed, [0.5] * 20, gail_goal.overrides_of("no-termination"))
         rows += _curve(gail_goal.NAME, "gail", seed, [0.8] * 20, gail_goal.overrides_of("zoo-learner"))
         budget += _curve("stability_budget", "gail", seed, [0.15] * 40, {"learning_rate": 1e-5})
-        ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.66] * 20)
+        # the ceiling's seeds ran at two package versions that learner_ceiling reports as one
+        ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.66] * 20,
+                          package="e28983b" if seed < 2 else "bfb95fc")
         ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.3] * 20, task="Hopper-v4")
+    # a 1M cell of the base's overrides is another cell, not more evaluations of the 2M one
+    rows += _curve(gail_goal.NAME, "gail", 0, [0.9] * 20)
+    # two settings of none of today's variants: two rows, not one
+    rows += _curve(gail_goal.NAME, "gail", 0, [0.05] * 20, {"learning_rate": 1e-3})
+    rows += _curve(gail_goal.NAME, "gail", 0, [0.07] * 20, {"learning_rate": 3e-3})
+    budget += _curve("stability_budget", "gail", 0, [0.12] * 40)  # a cell on slil.yml
+    ceiling += _curve("learner_ceiling", "zoo_tuned", 0, [0.4] * 20, package="newer")
     write_rows(tmp_path / "gail_goal.csv", rows)
     write_rows(tmp_path / "stability_budget.csv", budget)
     write_rows(tmp_path / "learner_ceiling.csv", ceiling)
     assert sweep.main([gail_goal.NAME, "--report-only", "--results-dir", str(tmp_path)]) == 0
     text = (tmp_path / "RESULTS.md").read_text()
-    table = [line for line in text.splitlines()
-             if line.startswith("| ") and ("`p`" in line or "learner_ceiling" in line)]
-    assert table[0] == ("| base (`p`) | nothing (slil.yml's PPO, fall termination) | 0, 1, 2 | 0.10 ± 0.00 | "
-                        "0.20 ± 0.00 | 0.40 ± 0.08 | 0.40 ± 0.08 | not met |")
-    assert table[1].startswith("| zoo-learner (`p`) |") and table[1].endswith(
-        "| 0.80 ± 0.00 | 0.80 ± 0.00 | — | 0.80 ± 0.00 | met |")
-    assert table[2].startswith("| no-termination (`p`) |") and table[2].endswith("| 0.50 ± 0.00 | not met |")
-    assert table[3].startswith("| stability_budget, GAIL on an older entry (`p`) |")
-    # Walker2d's ceiling only: the Hopper rows are another task
+    table = [line for line in text.splitlines() if line.startswith("| ") and " (`" in line]
+    assert [line for line in table if line.startswith("| base")] == [
+        "| base, 1M (`p`) | nothing (slil.yml's PPO, fall termination) | 0 | 0.90 | 0.90 | — | 0.90 | — |",
+        "| base, 2M (`p`) | nothing (slil.yml's PPO, fall termination) | 0, 1, 2 | 0.10 ± 0.00 | 0.20 ± 0.00 | "
+        "0.40 ± 0.08 | 0.40 ± 0.08 | not met |"]
+    zoo = next(line for line in table if line.startswith("| zoo-learner, 1M (`p`) |"))
+    assert zoo.endswith("| 0.80 ± 0.00 | 0.80 ± 0.00 | — | 0.80 ± 0.00 | met |")
+    noterm = next(line for line in table if line.startswith("| no-termination, 1M (`p`) |"))
+    assert noterm.endswith("| 0.50 ± 0.00 | not met |")
+    other = [line for line in table if line.startswith("| other, 1M (`p`) |")]
+    assert len(other) == 2 and {line.split(" | ")[3] for line in other} == {"0.05", "0.07"}
+    assert '`{"learning_rate":0.001}`' in other[0] + other[1]
+    winners = [line for line in table if line.startswith("| stability_budget")]
+    assert winners == [
+        "| stability_budget, GAIL on Walker2d-v4-tuned (`p`) | the learner and the discriminator: GAIL's tuned "
+        "entry (its Optuna study's winner) | 0, 1, 2 | 0.15 ± 0.00 | 0.15 ± 0.00 | 0.15 ± 0.00 | 0.15 ± 0.00 | "
+        "not met |",
+        "| stability_budget, GAIL on slil.yml (`p`) | nothing (the base's setting) | 0 | 0.12 | 0.12 | 0.12 | "
+        "0.12 | — |"]
+    # Walker2d's ceiling only (the Hopper rows are another task), the two versions of one learner as one row
     assert [line for line in table if "learner_ceiling" in line] == [
-        "| learner_ceiling, PPO zoo_tuned | no imitation: PPO on the true reward | 0, 1, 2 | 0.66 ± 0.00 | "
-        "0.66 ± 0.00 | — | 0.66 ± 0.00 | — |"]
+        "| learner_ceiling, PPO zoo_tuned (`e28983b = bfb95fc`) | no imitation: PPO on the true reward | "
+        "0, 1, 2 | 0.66 ± 0.00 | 0.66 ± 0.00 | — | 0.66 ± 0.00 | — |",
+        "| learner_ceiling, PPO zoo_tuned (`newer`) | no imitation: PPO on the true reward | 0 | 0.40 | 0.40 | — "
+        "| 0.40 | — |"]
     assert json.dumps(gail_goal.zoo_learner_overrides(), sort_keys=True) in text
     assert (tmp_path / "gail_goal.png").is_file()
 

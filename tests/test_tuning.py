@@ -186,6 +186,8 @@ def test_a_chosen_trial_is_written_with_the_best_and_the_reason_in_its_comment(t
         tune.write_best(protocol, storage=storage, path=path, trial=2)
     with pytest.raises(tune.TuningError, match="--trial 7 is not a complete trial .complete: 0, 1, 2."):
         tune.write_best(protocol, storage=storage, path=path, trial=7, reason="x")
+    with pytest.raises(tune.TuningError, match="--reason explains a --trial other than the best"):
+        tune.write_best(protocol, storage=storage, path=path, trial=1, reason="x")
     assert not path.exists()
     tune.write_best(protocol, storage=storage, path=path, trial=2, reason="within noise, a tenth of the cost")
     text = path.read_text()
@@ -212,6 +214,17 @@ def test_write_refuses_an_entry_name_an_env_id_could_be(tmp_path):
         with pytest.raises(tune.TuningError, match="ends in '-tuned'"):
             tune.write_best(protocol, storage=_storage(tmp_path), entry=name, path=tmp_path / "bc.yml")
     assert not (tmp_path / "bc.yml").exists()
+
+
+def test_the_time_limit_passes_through_a_broad_except():
+    """The alarm can fire anywhere in a trial, also inside code that turns every Exception into its own error
+    (the demonstration reader does): it must still reach the trial and prune it."""
+    with pytest.raises(tune._TimeUp):
+        with tune._time_limit(0.05 / 60):
+            try:
+                time.sleep(2)
+            except Exception:  # noqa: BLE001 - what such a reader does
+                pass
 
 
 def test_a_trial_past_its_time_limit_is_pruned_and_counted(tmp_path):

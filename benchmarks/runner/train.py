@@ -134,6 +134,12 @@ def reopen_learner(cell: Cell, checkpoint: Path, seed: Optional[int] = None, ten
     else:
         learner = load_learner(method, checkpoint / "model.zip", **({} if seed is None else {"seed": seed}),
                                **options)
+    if not _steps_a_vecenv(method):
+        # GAIL's zip keeps the observation statistics only; with norm_reward its return statistics (what scales
+        # the reward it trains on) would start over each chunk, so they come from the checkpoint's file too
+        normalizer = learner.get_vec_normalize_env() if hasattr(learner, "get_vec_normalize_env") else None
+        if normalizer is not None and (checkpoint / "vecnormalize.npz").is_file():
+            restore_vecnormalize(checkpoint / "vecnormalize.npz", normalizer)
     if replay_buffer:
         # every chunk reopens its learner: one with a replay buffer goes on with the transitions of the chunks
         # before, as one unbroken run would

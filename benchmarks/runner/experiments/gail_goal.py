@@ -7,19 +7,22 @@ GAIL on Walker2d-v4 with 18 demonstrations, seeds 0-2, from one base with one th
 - ``base``: the comparison's GAIL (``slil.yml``'s PPO settings, the task with fall termination), run to 2M env
   steps, so its own curve gives the budget changed alone (500k, the comparison's budget; 1M, the goal's; 2M);
 - ``zoo-learner``: the learner changed alone, to RL-Zoo's tuned ``ppo.yml`` entry for Walker2d-v4 (the
-  ``learner_ceiling`` experiment's ``zoo_tuned``, the best PPO on the true reward there: 0.66 at 1M), 1M env
-  steps.  Its ``normalize: true`` normalizes observations and rewards: here the reward is GAIL's (GAILLearner puts
-  the policy's VecNormalize on top of imitation's reward wrapper);
+  ``learner_ceiling`` experiment's ``zoo_tuned``, the best PPO on the true reward there: 0.71 at its 1M
+  evaluation, 0.66 over its last 3), 1M env steps.  Its ``normalize: true`` normalizes observations and rewards:
+  here the reward is GAIL's (GAILLearner puts the policy's VecNormalize on top of imitation's reward wrapper),
+  and each chunk's reopened learner gets the return statistics back from its checkpoint (``runner.train``);
 - ``no-termination``: the termination changed alone: trained on ``gym.make("Walker2d-v4",
   terminate_when_unhealthy=False)`` (fixed 1000-step episodes, as ``seals/Walker2d-v0`` and ``imitation``'s
   benchmarks have), evaluated on the standard task, 1M env steps.
 
-The report sets beside them the cells that other experiments already run: GAIL on its own tuned setting (its
-Optuna study's winner) from ``stability_budget``, the learner changed to that; and PPO on the true reward for both
-learners from ``learner_ceiling``, the most any reward could give each learner by 1M.  Evaluation as in the
-comparison (20 episodes every 50k env steps on env seeds no training used, true reward, deterministic policy,
-scaled return); a cell's number "at 1M" is its evaluation nearest 1M within 25k.  The 2M base cells keep their
-latest checkpoint in the repository (``benchmarks/results/gail_goal_state/``: commit it before a session ends).
+The report sets beside them the cells that other experiments already run: GAIL on its own tuned entry (its
+Optuna study's winner) from ``stability_budget``, which changes the learner and the discriminator's settings
+together, so it is not a one-change cell; and PPO on the true reward for both learners from
+``learner_ceiling``, the most any reward could give each learner by 1M (also drawn as lines in the plot).
+Evaluation as in the comparison (20 episodes every 50k env steps on env seeds no training used, true reward,
+deterministic policy, scaled return); a cell's number "at 1M" is its evaluation nearest 1M within 25k.  The 2M
+base cells keep their latest checkpoint in the repository (``benchmarks/results/gail_goal_state/``: commit it
+before a session ends).
 
     python benchmarks/sweep.py gail_goal --dry-run
     python benchmarks/sweep.py gail_goal --only variant=no-termination --workers 1
@@ -139,8 +142,26 @@ def _line(label: str, changed: str, members: List[tuple], goal_steps: int, is_ga
             f"{mean_std(at[500_000])} | {mean_std(at[goal_steps])} | {at_2m} | {mean_std(finals)} | {goal} |")
 
 
+def _curves(rows: List[Dict[str, str]]) -> Dict[tuple, List[Dict[str, str]]]:
+    """(cell id, package) -> that cell's rows by env steps: a cell id holds the budget and the overrides, so a
+    1M cell never merges into a 2M one of the same overrides."""
+    cells: Dict[tuple, List[Dict[str, str]]] = {}
+    for row in rows:
+        if row.get("cell_id"):
+            cells.setdefault((row["cell_id"], row["package"]), []).append(row)
+    return {key: sorted(group, key=lambda r: int(r["env_steps"])) for key, group in cells.items()}
+
+
+def _study_winner_label(name: str) -> str:
+    if name == "slil.yml":
+        return "nothing (the base's setting)"
+    # GAIL's entry was tuned as a whole: the discriminator's settings change with the PPO's
+    return "the learner and the discriminator: GAIL's tuned entry (its Optuna study's winner)"
+
+
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
-    from runner.experiments.stability import BUDGET, GAIL_GOAL, GAIL_GOAL_STEPS, _cells, _read, setting_name
+    from runner.experiments.learner_ceiling import ceiling_levels, same_learner
+    from runner.experiments.stability import BUDGET, GAIL_GOAL, GAIL_GOAL_STEPS, _read, setting_name
     from runner.reporting import plot_curves, write_section
     from runner.repository_state import progress_lines
 
@@ -156,34 +177,40 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
               "| cells | changed from the base | seeds | at 500k | at 1M | at 2M | final | goal |",
               "|---|---|---|---:|---:|---:|---:|---|"]
     groups: Dict[tuple, List[tuple]] = {}
-    for (_, package, seed, overrides), curve in _cells(rows).items():
-        groups.setdefault((variant_of(json.loads(overrides)), package), []).append((seed, curve))
+    for (_, package), curve in _curves(rows).items():
+        overrides = curve[0].get("overrides") or "{}"
+        name = variant_of(json.loads(overrides))
+        # settings of none of today's variants stay apart, each under its own overrides
+        # and cells of another budget are other cells (a 1M base cell is not the 2M ones' first half)
+        key = (name, int(curve[0]["timesteps"]), package, overrides if name == "other" else "")
+        groups.setdefault(key, []).append((curve[0]["seed"], curve))
     order = list(CHANGED) + ["other"]
-    for (name, package), members in sorted(groups.items(), key=lambda kv: (order.index(kv[0][0]), kv[0][1])):
-        lines.append(_line(f"{name} (`{package}`)", CHANGED.get(name, "an older setting"), members,
+    for (name, timesteps, package, overrides), members in sorted(
+            groups.items(), key=lambda kv: (order.index(kv[0][0]), kv[0][1:])):
+        changed = CHANGED.get(name) or f"an older setting: `{overrides}`"
+        lines.append(_line(f"{name}, {timesteps / 1e6:g}M (`{package}`)", changed, members, GAIL_GOAL_STEPS))
+    winners: Dict[tuple, List[tuple]] = {}
+    for (_, package), curve in _curves(_read(results_dir, BUDGET)).items():
+        if curve[0]["method"] == "gail":
+            name = setting_name("gail", json.loads(curve[0].get("overrides") or "{}"))
+            winners.setdefault((name, package), []).append((curve[0]["seed"], curve))
+    for (name, package), members in sorted(winners.items()):
+        lines.append(_line(f"stability_budget, GAIL on {name} (`{package}`)", _study_winner_label(name), members,
                            GAIL_GOAL_STEPS))
-    for (method, package, seed, overrides), curve in _cells(_read(results_dir, BUDGET)).items():
-        if method == "gail":
-            groups.setdefault(("study winner", package, setting_name(method, json.loads(overrides))),
-                              []).append((seed, curve))
-    for key, members in sorted((k, v) for k, v in groups.items() if k[0] == "study winner"):
-        lines.append(_line(f"stability_budget, GAIL on {key[2]} (`{key[1]}`)",
-                           "the learner: GAIL's own Optuna study's winner", members, GAIL_GOAL_STEPS))
-    ceiling: Dict[str, List[tuple]] = {}
-    # stability's _cells keys by method and seed, not task: Walker2d's rows only
-    walker = [r for r in _read(results_dir, "learner_ceiling") if r["task"] == TASK]
-    for (method, _, seed, _), curve in _cells(walker).items():
-        ceiling.setdefault(method, []).append((seed, curve))
-    for method, members in sorted(ceiling.items()):
-        lines.append(_line(f"learner_ceiling, PPO {method}", "no imitation: PPO on the true reward", members,
-                           GAIL_GOAL_STEPS, is_gail=False))
+    ceiling: Dict[tuple, List[tuple]] = {}
+    for (_, package), curve in _curves(_read(results_dir, "learner_ceiling")).items():
+        if curve[0]["task"] == TASK:
+            ceiling.setdefault((curve[0]["method"], same_learner(package)), []).append((curve[0]["seed"], curve))
+    for (method, package), members in sorted(ceiling.items()):
+        lines.append(_line(f"learner_ceiling, PPO {method} (`{package}`)", "no imitation: PPO on the true reward",
+                           members, GAIL_GOAL_STEPS, is_gail=False))
     if not rows:
         lines.append("| — | not run yet | | | | | | |")
     running = progress_lines(STATE_DIR)
     if running:
         lines += ["", "Cells with state in the repository (`benchmarks/results/gail_goal_state/`):", "", *running]
     labelled = [{**r, "method": variant_of(json.loads(r.get("overrides") or "{}"))} for r in rows]
-    plot_curves(labelled, results_dir / f"{NAME}.png", [TASK], list(CHANGED),
+    plot_curves(labelled, results_dir / f"{NAME}.png", [TASK], list(CHANGED), levels=ceiling_levels(results_dir),
                 panel_title=lambda task, n: f"GAIL, {task}, {n} demonstrations: one change at a time")
     from runner.experiments import get
     from runner.reporting import cost_lines
