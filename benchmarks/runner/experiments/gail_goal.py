@@ -160,9 +160,10 @@ def _study_winner_label(name: str) -> str:
 
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
+    from runner.experiments import get
     from runner.experiments.learner_ceiling import ceiling_levels, same_learner
     from runner.experiments.stability import BUDGET, GAIL_GOAL, GAIL_GOAL_STEPS, _read, setting_name
-    from runner.reporting import plot_curves, write_section
+    from runner.reporting import cost_lines, plot_curves, write_section
     from runner.repository_state import progress_lines
 
     results_dir = Path(results_dir)
@@ -212,9 +213,6 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     labelled = [{**r, "method": variant_of(json.loads(r.get("overrides") or "{}"))} for r in rows]
     plot_curves(labelled, results_dir / f"{NAME}.png", [TASK], list(CHANGED), levels=ceiling_levels(results_dir),
                 panel_title=lambda task, n: f"GAIL, {task}, {n} demonstrations: one change at a time")
-    from runner.experiments import get
-    from runner.reporting import cost_lines
-
     lines += ["", "CPU cost of the finished cells against `--dry-run`'s estimate before any had finished:", "",
               *cost_lines(rows, get(NAME)), "",
               f"The zoo-learner's overrides: `{json.dumps(zoo_learner_overrides(), sort_keys=True)}`."]
