@@ -34,9 +34,12 @@ A killed trial.  The study's trials send a heartbeat; a trial whose process died
 :data:`GRACE_PERIOD` seconds) is marked failed by the next process that opens the study or starts a trial, and a
 stopped run (Ctrl-C, SIGTERM) marks its trial failed at once.  Failed trials do not count towards
 ``--max-total-trials`` and the sampler ignores them, so a killed trial costs its compute and nothing else; its
-cell folder under ``$SB3_SLIL_CACHE/tuning`` is left behind.  A study remembers the protocol it was made with
-(task, demonstrations, env steps, evaluations) and refuses to go on under another, so that every trial of it had
-the same budget.
+cell folder under ``$SB3_SLIL_CACHE/tuning`` is left behind.  The next ``run`` first queues a killed trial's
+settings again, as a new trial (its own number and seeds, ``retry_of`` the first one's number), at most
+:data:`MAX_RETRIES` times a setting (``--no-retry``: not at all), so a session's end does not throw away what the
+sampler drew (from DRIL's study on; GAIL's and SLIL's failed trials were not rerun).  A study remembers the
+protocol it was made with (task, demonstrations, env steps, evaluations) and refuses to go on under another, so
+that every trial of it had the same budget.
 
 Writing the winner.  ``write`` puts the best complete trial's hyperparameters, over the base settings it trained
 on (the task's ``slil.yml`` entry, without SLIL's own keys for a method that drops them), into
@@ -232,6 +235,8 @@ def trial_seed(number: int) -> int:
 #: two trials at once) such SLIL trials ran 32-77 minutes and scored about 0, while the longest trial of GAIL's
 #: study took 17 minutes and SLIL's longest useful one (0.58) 36.  Trials before the limit existed kept running.
 TRIAL_MINUTES = 60.0
+#: how many times the settings of a stopped trial are run again (:func:`queue_stopped`)
+MAX_RETRIES = 2
 
 
 class _TimeUp(BaseException):
@@ -422,19 +427,52 @@ def counts(study) -> Dict[str, int]:
                                                       TrialState.RUNNING)}
 
 
+def queue_stopped(study, max_retries: int = MAX_RETRIES) -> List[int]:
+    """Queue again the settings of each failed trial, so that they run before the sampler draws new ones: a trial
+    only fails when its process is stopped or dies (an error prunes it), so its settings were drawn and never
+    scored.  A retry is a new trial (its own number, hence its own seeds) with ``retry_of``, the first trial's
+    number; one setting is queued at most ``max_retries`` times, so a setting that kills its process every time
+    stops being retried.  Returns the numbers of the trials whose settings were queued."""
+    from optuna.trial import TrialState
+
+    trials = study.get_trials(deepcopy=False)
+    tries: Dict[int, int] = {}  # the first trial of a setting -> its retries, waiting ones included
+    for trial in trials:
+        if trial.user_attrs.get("retry_of") is not None:
+            tries[trial.user_attrs["retry_of"]] = tries.get(trial.user_attrs["retry_of"], 0) + 1
+    settled = {t.user_attrs.get("retry_of", t.number) for t in trials
+               if t.state in (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING, TrialState.WAITING)}
+    queued = []
+    for trial in reversed(trials):  # a setting's latest failure names it
+        first = trial.user_attrs.get("retry_of", trial.number)
+        if trial.state != TrialState.FAIL or not trial.params or first in settled \
+                or tries.get(first, 0) >= max_retries:
+            continue
+        study.enqueue_trial(trial.params, user_attrs={"retry_of": first})
+        tries[first] = tries.get(first, 0) + 1
+        settled.add(first)
+        queued.append(trial.number)
+    return sorted(queued)
+
+
 def run(protocol: Protocol, n_trials: Optional[int] = None, max_total_trials: Optional[int] = None,
         study: Optional[str] = None, storage: Optional[str] = None, n_startup_trials: int = 10,
         sampler_seed: Optional[int] = None, keep: bool = False,
-        sample: Optional[Callable[..., Dict[str, Any]]] = None, trial_minutes: Optional[float] = TRIAL_MINUTES):
+        sample: Optional[Callable[..., Dict[str, Any]]] = None, trial_minutes: Optional[float] = TRIAL_MINUTES,
+        retry_stopped: bool = True):
     """Add trials to the study: ``n_trials`` in this process, and (with ``max_total_trials``) none once the study
     holds that many complete, pruned or running ones, as RL-Zoo's ``--n-trials`` and ``--max-total-trials``;
-    each trial pruned past ``trial_minutes`` (:data:`TRIAL_MINUTES`).  Returns the study."""
+    each trial pruned past ``trial_minutes`` (:data:`TRIAL_MINUTES`); with ``retry_stopped``, the settings of
+    failed trials first (:func:`queue_stopped`).  Returns the study."""
     from optuna.study import MaxTrialsCallback
     from optuna.trial import TrialState
 
     from sb3_slil.common.paths import cache_dir
 
     handle = open_study(protocol, study, storage, n_startup_trials, sampler_seed)
+    if retry_stopped:
+        for number in queue_stopped(handle):
+            _progress(f"trial {number} was stopped before its score: its settings are queued to run again")
     counted = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
     callbacks = []
     if max_total_trials is not None:
@@ -584,8 +622,9 @@ def show(protocol: Protocol, study: Optional[str] = None, storage: Optional[str]
         value = "" if trial.value is None else f"{trial.value:.3f}"
         curve = " ".join(f"{s // 1000}k:{v:.2f}" for s, v in trial.user_attrs.get("curve", []))
         error = f" error: {trial.user_attrs['error']}" if "error" in trial.user_attrs else ""
+        retry = f" (retry of trial {trial.user_attrs['retry_of']})" if "retry_of" in trial.user_attrs else ""
         lines.append(f"  trial {trial.number:3d} {trial.state.name.lower():8s} {value:>6s}  [{curve}]  "
-                     f"{trial.user_attrs.get('train_s', 0) / 60:.1f} min{error}  "
+                     f"{trial.user_attrs.get('train_s', 0) / 60:.1f} min{retry}{error}  "
                      f"{json.dumps(trial.user_attrs.get('hyperparams', trial.params), sort_keys=True)}")
     return "\n".join(lines)
 
@@ -618,6 +657,9 @@ def build_parser() -> argparse.ArgumentParser:
     go.add_argument("--trial-minutes", type=float, default=TRIAL_MINUTES,
                     help=f"prune a trial still training after this many minutes (default {TRIAL_MINUTES:g}; keep "
                          "it equal across the methods' studies)")
+    go.add_argument("--no-retry", action="store_true",
+                    help=f"do not first run again the settings of stopped (failed) trials (each at most "
+                         f"{MAX_RETRIES} times)")
     commands.add_parser("show", parents=[shared], help="list the study's trials")
     write = commands.add_parser("write", parents=[shared], help="write the best trial into the method's "
                                                                 "hyperparameters file")
@@ -657,7 +699,8 @@ def main(argv=None) -> int:
             if args.trial_minutes <= 0:
                 raise TuningError(f"--trial-minutes must be positive, got {args.trial_minutes:g}")
             run(protocol, args.n_trials, args.max_total_trials, args.study, args.storage, args.n_startup_trials,
-                args.sampler_seed, args.keep, trial_minutes=args.trial_minutes)
+                args.sampler_seed, args.keep, trial_minutes=args.trial_minutes,
+                retry_stopped=not args.no_retry)
         elif args.command == "show":
             print(show(protocol, args.study, args.storage))
         else:

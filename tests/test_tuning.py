@@ -110,6 +110,43 @@ def test_a_killed_trial_is_marked_failed_and_not_counted(tmp_path, monkeypatch):
     assert states == [optuna.trial.TrialState.FAIL, optuna.trial.TrialState.COMPLETE]
 
 
+@HAND_MADE
+def test_a_stopped_trials_settings_run_again_first_and_count(tmp_path, monkeypatch):
+    protocol = tune.Protocol("bc", TASK, 4, eval_episodes=2)
+    storage = _storage(tmp_path)
+    study = tune.open_study(protocol, storage=storage)
+    dead = study.ask()  # killed after it drew its settings: a heartbeat once, then none
+    drawn = tune.sample_hyperparams(dead, "bc", TASK)
+    study._storage.record_heartbeat(dead._trial_id)
+    monkeypatch.setattr(tune, "GRACE_PERIOD", 1)
+    time.sleep(2.5)
+    study = tune.run(protocol, max_total_trials=1, storage=storage, sample=_tiny, sampler_seed=0)
+    first, retry = study.trials
+    assert first.state == optuna.trial.TrialState.FAIL and retry.state == optuna.trial.TrialState.COMPLETE
+    assert retry.params == first.params and retry.user_attrs["retry_of"] == 0
+    assert retry.user_attrs["hyperparams"] == {**drawn, **TINY_BC}
+    assert retry.user_attrs["seed"] == tune.trial_seed(1)  # a new trial: its own seeds
+    assert "(retry of trial 0)" in tune.show(protocol, storage=storage)
+    assert tune.queue_stopped(study) == []  # scored now: not queued again
+
+
+@HAND_MADE
+def test_a_setting_that_keeps_failing_is_retried_at_most_max_retries_times(tmp_path):
+    study = tune.open_study(tune.Protocol("bc", TASK, 4), storage=_storage(tmp_path))
+    trial = study.ask()
+    drawn = tune.sample_hyperparams(trial, "bc", TASK)
+    study.tell(trial, state=optuna.trial.TrialState.FAIL)
+    assert tune.MAX_RETRIES >= 1
+    for attempt in range(tune.MAX_RETRIES):
+        assert tune.queue_stopped(study) == [attempt]  # the latest failure of the setting is what it names
+        assert tune.queue_stopped(study) == []  # a waiting retry is not queued twice
+        retry = study.ask()  # the queued settings come first, and the sampler draws them
+        assert tune.sample_hyperparams(retry, "bc", TASK) == drawn and retry.user_attrs["retry_of"] == 0
+        study.tell(retry, state=optuna.trial.TrialState.FAIL)
+    assert tune.queue_stopped(study) == []  # tried MAX_RETRIES times: given up
+    assert tune.queue_stopped(study, max_retries=tune.MAX_RETRIES + 1) == [tune.MAX_RETRIES]
+
+
 def test_a_study_of_another_program_is_refused(tmp_path):
     storage = _storage(tmp_path)
     other = optuna.create_study(storage=storage, study_name="bc-Walker2d-v4-n4", direction="maximize")
