@@ -696,6 +696,11 @@ def main(argv=None) -> int:
                     raise TuningError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
             optuna.logging.get_logger("optuna").setLevel(logging.WARNING)  # our lines say it, shorter
             signal.signal(signal.SIGTERM, _stop)
+            # one thread, as a runner worker: torch's default (every core) made a trial beside a sweep's cell
+            # take both cores in turns, and slowed that cell twofold
+            import torch
+
+            torch.set_num_threads(1)
             if args.trial_minutes <= 0:
                 raise TuningError(f"--trial-minutes must be positive, got {args.trial_minutes:g}")
             run(protocol, args.n_trials, args.max_total_trials, args.study, args.storage, args.n_startup_trials,
