@@ -276,3 +276,20 @@ def test_a_trial_past_its_time_limit_is_pruned_and_counted(tmp_path):
     import signal
 
     assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)  # the alarm is off again
+
+
+def test_run_trains_on_one_thread(monkeypatch):
+    import signal
+
+    import torch
+
+    monkeypatch.setattr(signal, "signal", lambda *args: None)  # keep pytest's own SIGTERM handling
+    seen = []
+    monkeypatch.setattr(tune, "run", lambda *args, **kwargs: seen.append(torch.get_num_threads()))
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        assert tune.main(["run", "--method", "bc", "--n-trials", "1"]) == 0
+    finally:
+        torch.set_num_threads(before)
+    assert seen == [1]  # a trial beside a sweep's cell takes one core, as a runner worker
