@@ -696,8 +696,8 @@ def main(argv=None) -> int:
                     raise TuningError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
             optuna.logging.get_logger("optuna").setLevel(logging.WARNING)  # our lines say it, shorter
             signal.signal(signal.SIGTERM, _stop)
-            # one thread, as a runner worker: torch's default (every core) made a trial beside a sweep's cell
-            # take both cores in turns, and slowed that cell twofold
+            # one thread, as a runner worker: with torch's default (every core) a trial beside a sweep's cell
+            # took both cores in turns, and that cell's chunks ran 1.6 times as long (RESULTS, "Tuning")
             import torch
 
             torch.set_num_threads(1)
