@@ -96,15 +96,23 @@ def test_a_study_resumes_from_its_file_and_refuses_another_protocol(tmp_path):
     assert "study bc-Walker2d-v4-n4: 2 complete" in tune.show(protocol, storage=storage)
 
 
+def _killed_trial(protocol, storage, monkeypatch, draw: bool):
+    """A trial whose process was killed (a heartbeat once, then none) and is stale now; ``draw``: after it drew
+    its settings, which are returned (else before, and None)."""
+    study = tune.open_study(protocol, storage=storage)
+    dead = study.ask()
+    drawn = tune.sample_hyperparams(dead, protocol.method, TASK) if draw else None
+    study._storage.record_heartbeat(dead._trial_id)
+    monkeypatch.setattr(tune, "GRACE_PERIOD", 1)
+    time.sleep(2.5)
+    return drawn
+
+
 @HAND_MADE
 def test_a_killed_trial_is_marked_failed_and_not_counted(tmp_path, monkeypatch):
     protocol = tune.Protocol("bc", TASK, 4, eval_episodes=2)
     storage = _storage(tmp_path)
-    study = tune.open_study(protocol, storage=storage)
-    dead = study.ask()  # a trial whose process was killed: a heartbeat once, then none
-    study._storage.record_heartbeat(dead._trial_id)
-    monkeypatch.setattr(tune, "GRACE_PERIOD", 1)
-    time.sleep(2.5)
+    _killed_trial(protocol, storage, monkeypatch, draw=False)
     study = tune.run(protocol, max_total_trials=1, storage=storage, sample=_tiny, sampler_seed=0)
     states = [t.state for t in study.trials]
     assert states == [optuna.trial.TrialState.FAIL, optuna.trial.TrialState.COMPLETE]
@@ -114,12 +122,7 @@ def test_a_killed_trial_is_marked_failed_and_not_counted(tmp_path, monkeypatch):
 def test_a_stopped_trials_settings_run_again_first_and_count(tmp_path, monkeypatch):
     protocol = tune.Protocol("bc", TASK, 4, eval_episodes=2)
     storage = _storage(tmp_path)
-    study = tune.open_study(protocol, storage=storage)
-    dead = study.ask()  # killed after it drew its settings: a heartbeat once, then none
-    drawn = tune.sample_hyperparams(dead, "bc", TASK)
-    study._storage.record_heartbeat(dead._trial_id)
-    monkeypatch.setattr(tune, "GRACE_PERIOD", 1)
-    time.sleep(2.5)
+    drawn = _killed_trial(protocol, storage, monkeypatch, draw=True)
     study = tune.run(protocol, max_total_trials=1, storage=storage, sample=_tiny, sampler_seed=0)
     first, retry = study.trials
     assert first.state == optuna.trial.TrialState.FAIL and retry.state == optuna.trial.TrialState.COMPLETE
