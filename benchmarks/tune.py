@@ -89,6 +89,7 @@ import textwrap
 import threading
 import time
 import warnings
+from collections import Counter
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional
@@ -436,20 +437,18 @@ def queue_stopped(study, max_retries: int = MAX_RETRIES) -> List[int]:
     from optuna.trial import TrialState
 
     trials = study.get_trials(deepcopy=False)
-    tries: Dict[int, int] = {}  # the first trial of a setting -> its retries, waiting ones included
-    for trial in trials:
-        if trial.user_attrs.get("retry_of") is not None:
-            tries[trial.user_attrs["retry_of"]] = tries.get(trial.user_attrs["retry_of"], 0) + 1
+    # the first trial of a setting -> its retries, waiting ones included
+    tries = Counter(t.user_attrs["retry_of"] for t in trials if t.user_attrs.get("retry_of") is not None)
     settled = {t.user_attrs.get("retry_of", t.number) for t in trials
                if t.state in (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING, TrialState.WAITING)}
     queued = []
     for trial in reversed(trials):  # a setting's latest failure names it
         first = trial.user_attrs.get("retry_of", trial.number)
         if trial.state != TrialState.FAIL or not trial.params or first in settled \
-                or tries.get(first, 0) >= max_retries:
+                or tries[first] >= max_retries:
             continue
         study.enqueue_trial(trial.params, user_attrs={"retry_of": first})
-        tries[first] = tries.get(first, 0) + 1
+        tries[first] += 1
         settled.add(first)
         queued.append(trial.number)
     return sorted(queued)
