@@ -151,6 +151,16 @@ def test_gail_round_trip(env_id, tmp_path):
                                       loaded.get_vec_normalize_env().obs_rms.mean)
 
 
+def test_gail_round_trip_keeps_the_return_statistics(tmp_path):
+    """With norm_reward the return statistics scale the reward the generator trains on: a saved and loaded GAIL
+    must go on with them, not start them over (the zip kept the observation statistics only before)."""
+    learner, loaded = _round_trip("gail", "sb3_slil/Reacher1-v0", tmp_path,
+                                  normalize={"norm_obs": True, "norm_reward": True})
+    saved, got = learner.get_vec_normalize_env().ret_rms, loaded.get_vec_normalize_env().ret_rms
+    assert saved.count > 1 and saved.var != 1.0  # 128 steps of returns were seen
+    assert (got.mean, got.var, got.count) == (saved.mean, saved.var, saved.count)
+
+
 def test_gail_learns_at_least_the_steps_asked_as_sb3_does():
     """Rounds of 64 steps: 100 asked gives 128 (the last round completes), not 64; a runner chunk of N steps then
     ends at or past N and leaves no one-round remainder for an extra evaluation."""

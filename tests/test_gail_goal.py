@@ -76,7 +76,8 @@ def test_a_tiny_no_termination_cell_runs_through_the_real_path(monkeypatch, tmp_
 
 def test_a_reopened_gail_chunk_keeps_its_reward_normalization(tmp_path):
     """With norm_reward (the zoo learner's), each chunk's reopened GAIL must go on with the return statistics
-    its checkpoint saved, not start them over (GAIL's own zip keeps the observation statistics only)."""
+    its checkpoint saved, not start them over (GAIL's zips of packages before 96438e1 keep the observation
+    statistics only; the runner restores both from the checkpoint's file)."""
     from runner.train import last_checkpoint, reopen_learner, train_learner_cell
 
     cell = Cell.make(gail_goal.NAME, "Hopper-v4", "gail", 2, 0, 64,

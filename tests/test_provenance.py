@@ -162,3 +162,23 @@ def test_a_rename_into_the_hyperparameters_folder_is_a_change(repo):
     _git(repo, "mv", "sb3_slil/module.py", "sb3_slil/data/hyperparams/module.yml")
     assert "R  sb3_slil/module.py -> " in _git(repo, "status", "--porcelain")
     assert provenance._dirty(repo)
+
+
+def test_a_version_declared_the_same_is_keyed_as_the_earlier_one(repo, monkeypatch):
+    before = provenance.package_version(root=repo)
+    (repo / "sb3_slil" / "module.py").write_text("x = 1  # a fix on a path no cell takes\n")
+    _commit(repo)
+    changed = provenance.package_version(root=repo)
+    assert changed != before
+    monkeypatch.setitem(provenance.SAME_AS, changed, (before, "the test's reason"))
+    assert provenance.package_version(root=repo) == before
+    assert provenance.renamed_version(_tree(repo), repo) == before  # a row keyed by the new tree is renamed too
+    monkeypatch.setitem(provenance.SAME_AS, before, (changed, "a cycle"))
+    with pytest.raises(ValueError, match="cycle"):
+        provenance.package_version(root=repo)
+
+
+def test_declared_versions_point_at_others():
+    for version, (earlier, why) in provenance.SAME_AS.items():
+        assert earlier != version and why.strip()
+        assert provenance.declared_version(version) != version

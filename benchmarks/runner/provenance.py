@@ -108,13 +108,39 @@ def _ls_tree(tree: str, root: Optional[Path]) -> List[Tuple[str, str, str]]:
     return entries
 
 
+#: Package versions declared to train and measure exactly what an earlier one does: ``{version: (earlier, why)}``.
+#: A listed version is keyed as the earlier one, so that one's cells, rows, caches and checkpoints stay current.
+#: Only for a change that reaches no benchmark cell's numbers (a user-facing fix on a path the runner does not
+#: take, or takes to the same result), with the reason written here for review; rows still record their commit.
+SAME_AS: Dict[str, Tuple[str, str]] = {
+    "96438e1": ("bfb95fc", "GAILLearner.save/load keep the return statistics (ret_rms) as well as the "
+                           "observations'; the runner already restored both from each checkpoint's "
+                           "vecnormalize.npz after loading a GAIL zip, so no cell trains differently"),
+}
+
+
+def declared_version(version: str) -> str:
+    """The version ``version`` is keyed as: the earliest one :data:`SAME_AS` declares it equal to, or itself."""
+    seen = {version}
+    while version in SAME_AS:
+        version = SAME_AS[version][0]
+        if version in seen:
+            raise ValueError(f"runner.provenance.SAME_AS: {version} is declared equal to itself through a cycle")
+        seen.add(version)
+    return version
+
+
 def package_version(tree: str = "HEAD:sb3_slil", root: Optional[Path] = None) -> str:
     """The version cells and rows are keyed by: the git id (7 digits) of the tree of ``sb3_slil/`` (``tree``: any
     name git resolves to it, an older version's id included), its hyperparameters files taken without their named
-    entries.  A run reads a named entry only through its overrides, which its cell id holds, so writing one
-    (``benchmarks/tune.py write``) leaves every other cell's rows and cache current; a file of named entries
-    only counts as absent.  A tree with no named entry keeps its own id; any other change to the package, a
-    comment included, is another version."""
+    entries, then as :data:`SAME_AS` declares it.  A run reads a named entry only through its overrides, which its
+    cell id holds, so writing one (``benchmarks/tune.py write``) leaves every other cell's rows and cache current;
+    a file of named entries only counts as absent.  A tree with no named entry keeps its own id; any other change
+    to the package, a comment included, is another version unless declared the same."""
+    return declared_version(_tree_version(tree, root))
+
+
+def _tree_version(tree: str, root: Optional[Path]) -> str:
     package = _git("rev-parse", tree, root=root)
     folder = Path(HYPERPARAMS)
     try:

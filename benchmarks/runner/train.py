@@ -135,8 +135,9 @@ def reopen_learner(cell: Cell, checkpoint: Path, seed: Optional[int] = None, ten
         learner = load_learner(method, checkpoint / "model.zip", **({} if seed is None else {"seed": seed}),
                                **options)
     if not _steps_a_vecenv(method):
-        # GAIL's zip keeps the observation statistics only; with norm_reward its return statistics (what scales
-        # the reward it trains on) would start over each chunk, so they come from the checkpoint's file too
+        # GAIL's zips saved before package 96438e1 keep the observation statistics only; with norm_reward their
+        # return statistics (what scales the reward it trains on) would start over each chunk, so both come from
+        # the checkpoint's file too (for a newer zip the same values it holds)
         normalizer = learner.get_vec_normalize_env() if hasattr(learner, "get_vec_normalize_env") else None
         if normalizer is not None and (checkpoint / "vecnormalize.npz").is_file():
             restore_vecnormalize(checkpoint / "vecnormalize.npz", normalizer)

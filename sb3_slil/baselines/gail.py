@@ -181,8 +181,8 @@ class GAILLearner:
 
     def save(self, path: Union[str, Path]) -> None:
         """A learner zip (:mod:`sb3_slil.common.learner_zip`, atomically): settings and VecNormalize statistics
-        as JSON; generator, its optimizer, discriminator (with its input statistics) and its optimizer as
-        tensors."""
+        (observations' and returns') as JSON; generator, its optimizer, discriminator (with its input
+        statistics) and its optimizer as tensors."""
         data: Dict[str, Any] = {
             "method": self.method, "env_id": self.env_id, "seed": self.seed,
             "n_demonstrations": self.n_demonstrations, "demo_batch_size": self.demo_batch_size,
@@ -193,8 +193,11 @@ class GAILLearner:
             "observation_space": self.gen_algo.observation_space, "action_space": self.gen_algo.action_space,
         }
         if self.normalizer is not None:
-            rms = self.normalizer.obs_rms
-            data["obs_rms"] = {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "count": float(rms.count)}
+            # both statistics: with norm_reward, ret_rms is what scales the reward the generator trains on
+            for name in ("obs_rms", "ret_rms"):
+                rms = getattr(self.normalizer, name)
+                data[name] = {"mean": np.asarray(rms.mean).tolist(), "var": np.asarray(rms.var).tolist(),
+                              "count": float(rms.count)}
         params = {"policy": self.gen_algo.policy.state_dict(),
                   "policy.optimizer": self.gen_algo.policy.optimizer.state_dict(),
                   "reward_net": self.reward_net.state_dict(),
@@ -220,11 +223,12 @@ class GAILLearner:
         learner.reward_net.load_state_dict(params["reward_net"])
         learner.trainer._disc_opt.load_state_dict(params["disc_optimizer"])
         learner.gen_algo.num_timesteps = data["num_timesteps"]
-        if learner.normalizer is not None and "obs_rms" in data:
-            rms = learner.normalizer.obs_rms
-            rms.mean = np.asarray(data["obs_rms"]["mean"], dtype=np.float64)
-            rms.var = np.asarray(data["obs_rms"]["var"], dtype=np.float64)
-            rms.count = data["obs_rms"]["count"]
+        for name in ("obs_rms", "ret_rms"):  # ret_rms: absent from zips saved before it was kept
+            if learner.normalizer is not None and name in data:
+                rms = getattr(learner.normalizer, name)
+                rms.mean = np.asarray(data[name]["mean"], dtype=np.float64)
+                rms.var = np.asarray(data[name]["var"], dtype=np.float64)
+                rms.count = data[name]["count"]
         return learner
 
 
