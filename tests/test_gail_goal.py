@@ -74,11 +74,14 @@ def test_a_tiny_no_termination_cell_runs_through_the_real_path(monkeypatch, tmp_
     assert (tmp_path / "state" / "long-pkg" / "latest").is_file()
 
 
-def test_a_reopened_gail_chunk_keeps_its_reward_normalization(tmp_path):
+@pytest.mark.parametrize("zip_has_ret_rms", [True, False])
+def test_a_reopened_gail_chunk_keeps_its_reward_normalization(tmp_path, zip_has_ret_rms):
     """With norm_reward (the zoo learner's), each chunk's reopened GAIL must go on with the return statistics
-    its checkpoint saved, not start them over (GAIL's zips of packages before 96438e1 keep the observation
-    statistics only; the runner restores both from the checkpoint's file)."""
+    its checkpoint saved, not start them over. GAIL's zips of packages before 96438e1 keep the observation
+    statistics only: the runner restores both from the checkpoint's file, which is why runner.provenance.SAME_AS
+    can key 96438e1 as bfb95fc and resume that version's checkpoints."""
     from runner.train import last_checkpoint, reopen_learner, train_learner_cell
+    from sb3_slil.common.learner_zip import read_learner, save_learner
 
     cell = Cell.make(gail_goal.NAME, "Hopper-v4", "gail", 2, 0, 64,
                      {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [8]},
@@ -86,6 +89,10 @@ def test_a_reopened_gail_chunk_keeps_its_reward_normalization(tmp_path):
                       "normalize": {"norm_obs": True, "norm_reward": True}})
     train_learner_cell(cell, tmp_path, 64, 1)
     checkpoint = last_checkpoint(tmp_path)
+    if not zip_has_ret_rms:  # the zip as an older package wrote it
+        data, params = read_learner(checkpoint / "model.zip", "cpu")
+        assert data.pop("ret_rms")
+        save_learner(checkpoint / "model.zip", data.pop("method"), data, params)
     with np.load(checkpoint / "vecnormalize.npz") as saved:
         ret_count, ret_var = float(saved["ret_count"]), saved["ret_var"].copy()
     assert ret_count > 1  # 64 env steps of GAIL's reward went into them

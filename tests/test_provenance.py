@@ -173,6 +173,9 @@ def test_a_version_declared_the_same_is_keyed_as_the_earlier_one(repo, monkeypat
     monkeypatch.setitem(provenance.SAME_AS, changed, (before, "the test's reason"))
     assert provenance.package_version(root=repo) == before
     assert provenance.renamed_version(_tree(repo), repo) == before  # a row keyed by the new tree is renamed too
+    # a version computed without named entries is no git tree: declared, it is renamed all the same
+    monkeypatch.setitem(provenance.SAME_AS, "abc1234", (before, "the test's reason"))
+    assert provenance.renamed_version("abc1234", repo) == before
     monkeypatch.setitem(provenance.SAME_AS, before, (changed, "a cycle"))
     with pytest.raises(ValueError, match="cycle"):
         provenance.package_version(root=repo)

@@ -173,14 +173,15 @@ def _tree_version(tree: str, root: Optional[Path]) -> str:
 
 
 def renamed_version(version: str, root: Optional[Path] = None) -> str:
-    """A version on file (a row's ``package``) as :func:`package_version` names it: the same text where git has no
-    such tree (``+dirty``, ``unknown``, a version from another clone's history)."""
+    """A version on file (a row's ``package``) as :func:`package_version` names it: where git has no such tree (a
+    version computed without named entries, one from another clone's history, ``+dirty``, ``unknown``) the same
+    text, or what :data:`SAME_AS` declares it."""
     if not version or "+" in version or not all(c in "0123456789abcdef" for c in version):
         return version
     try:
         return package_version(f"{version}^{{tree}}", root)
     except subprocess.CalledProcessError:
-        return version
+        return declared_version(version)
 
 
 def _dirty(root: Optional[Path] = None) -> bool:
