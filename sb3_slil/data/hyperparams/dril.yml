@@ -71,3 +71,31 @@ Ant-v4:
 Humanoid-v4:
   <<: *dril-defaults
   n_timesteps: !!float 2e6
+
+# >>> Walker2d-v4-tuned: written by `python benchmarks/tune.py write` (--force); rewrite it the same way, not by hand
+# Tuned 2026-12-24: the best of 15 complete and 5 pruned trials of study dril-Walker2d-v4-n4
+# (sqlite:///benchmarks/results/studies/dril-Walker2d-v4-n4.db), each 200,000 env steps on Walker2d-v4 with 4 demonstrations.
+# Trial 21: scaled return 0.999 on 10 deterministic episodes with the true reward,
+# env seeds 1521000-1521009, which no training used.
+# Over the task's slil.yml entry as it was then; the Walker2d-v4 entry above is unchanged.
+Walker2d-v4-tuned:
+  batch_size: 32
+  bc_coef: 2.2102961377352313
+  clip_range: 0.1
+  ent_coef: 1.188067837896827e-05
+  gae_lambda: 0.92
+  gamma: 0.9999
+  learning_rate: 0.0012232219598769414
+  max_grad_norm: 0.7
+  n_envs: 1
+  n_epochs: 10
+  n_steps: 64
+  n_timesteps: 1000000.0
+  normalize:
+    norm_obs: true
+    norm_reward: false
+  policy: MlpPolicy
+  policy_kwargs: 'dict(net_arch={''pi'': [256, 256], ''vf'': [256, 256]}, activation_fn=nn.Tanh, ortho_init=False, log_std_init=0.06648756968099634)'
+  quantile: 0.99
+  vf_coef: 0.502948038630356
+# <<< Walker2d-v4-tuned
