@@ -179,27 +179,29 @@ def test_the_best_trial_is_written_as_a_named_entry_and_read_back(tmp_path):
     path = tmp_path / "dril.yml"
     shutil.copy(tune.REPOSITORY / "sb3_slil" / "data" / "hyperparams" / "dril.yml", path)
     before = path.read_text()
-    tune.write_best(protocol, storage=storage, path=path)
+    # a name of its own: the repository's file may hold its own Walker2d-v4-tuned (DRIL's since session 26)
+    entry_name = f"{TASK}-test-tuned"
+    tune.write_best(protocol, storage=storage, path=path, entry=entry_name)
     text = path.read_text()
     assert text.startswith(before.rstrip("\n"))  # every old entry, anchor and comment stays as it was
     assert "Trial 1: scaled return 0.700" in text and "each 200,000 env steps on Walker2d-v4" in text
     assert zoo_config(path, TASK) == zoo_config(tune.REPOSITORY / "hyperparams" / "dril.yml", TASK)
     # the project's readers: RL-Zoo's split, and make_learner's keyword arguments
-    config = zoo_config(path, f"{TASK}-tuned")
+    config = zoo_config(path, entry_name)
     assert config.normalize_kwargs == {**best["normalize"], "gamma": best["gamma"]}
     assert config.algo_kwargs["learning_rate"] == best["learning_rate"]
     assert config.algo_kwargs["policy_kwargs"]["log_std_init"] == study.trials[1].params["log_std_init"]
-    entry = entry_hyperparams("dril", f"{TASK}-tuned", path=path)
+    entry = entry_hyperparams("dril", entry_name, path=path)
     assert {k: entry[k] for k in best if k != "normalize"} == {k: v for k, v in best.items() if k != "normalize"}
     slil_keys = set(zoo_config(slil_hyperparams_file(), TASK).algo_kwargs) - set(config.algo_kwargs)
     assert "lambda_gate" in slil_keys  # DRIL's builder drops SLIL's own keys, so its entry has none
     learner = make_learner("dril", TASK, n_demonstrations=4, seed=0, device="cpu", **entry)
     assert learner.learning_rate == best["learning_rate"] and learner.n_epochs == best["n_epochs"]
     # written once; replaced only when asked, as one block
-    with pytest.raises(ValueError, match="has an entry 'Walker2d-v4-tuned' already"):
-        tune.write_best(protocol, storage=storage, path=path)
-    tune.write_best(protocol, storage=storage, path=path, force=True)
-    assert path.read_text().count(f"\n{TASK}-tuned:") == 1
+    with pytest.raises(ValueError, match=f"has an entry '{entry_name}' already"):
+        tune.write_best(protocol, storage=storage, path=path, entry=entry_name)
+    tune.write_best(protocol, storage=storage, path=path, entry=entry_name, force=True)
+    assert path.read_text().count(f"\n{entry_name}:") == 1
 
 
 @HAND_MADE
