@@ -317,3 +317,31 @@ def test_gail_cells_with_too_few_expert_transitions_get_a_demo_batch_they_hold()
 
     held = sum(len(t.acts) for t in load_demonstrations(mc.REACHER4, n=4))
     assert 128 <= held < 512
+
+
+@pytest.mark.parametrize("spread", ["coincident", "on a line"])
+def test_fig1_density_shows_tight_or_collinear_end_points(spread):
+    # A deterministic policy ends every episode at one point, and Reacher2's end points lie on the diagonal
+    # between its targets: a kernel scaled by the points' covariance (gaussian_kde) is then thinner than a grid
+    # cell and the panel showed nothing.  The fixed kernel must put a visible blob at each cluster.
+    rng = np.random.default_rng(0)
+    at = np.array([[0.1, 0.1], [-0.1, -0.1]])
+    if spread == "coincident":
+        points = np.repeat(at[:1], 150, axis=0)
+    else:
+        points = at[rng.integers(0, 2, 150)] + rng.normal(0, 1e-4, (150, 1)) * np.array([[1.0, 1.0]])
+    centres, density = mc.end_point_density(points, extent=0.23, bins=80)
+    assert density.shape == (80, 80) and np.isclose(density.sum(), 1.0)
+    cell = centres[1] - centres[0]
+    for x, y in at[: 1 if spread == "coincident" else 2]:
+        i, j = np.argmin(abs(centres - y)), np.argmin(abs(centres - x))  # density is indexed [y, x]
+        blob = density[i - 3:i + 4, j - 3:j + 4]  # ±3 cells, about ±0.017 m: inside the 0.02 m kernel
+        assert (blob > 0.05 * density.max()).sum() >= 25, f"blob at {(x, y)} narrower than the kernel"
+        assert abs(centres[np.unravel_index(blob.argmax(), blob.shape)[0] + i - 3] - y) <= cell
+    far = density[np.abs(centres) < 0.03][:, np.abs(centres) < 0.03]  # the panel's middle, 0.1 m from both
+    assert far.max() < 1e-3 * density.max()
+
+
+def test_fig1_density_is_empty_when_every_point_is_off_the_panel():
+    _, density = mc.end_point_density(np.array([[1.0, 1.0], [2.0, -2.0]]), extent=0.23, bins=20)
+    assert not density.any()

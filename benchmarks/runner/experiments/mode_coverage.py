@@ -429,9 +429,26 @@ def _demos_label(n: str) -> str:
     return "expert" if not n else f"{n} demos"
 
 
-#: Fig. 1's KDE bandwidth, as a factor of the points' covariance (scipy's ``bw_method``): Scott's rule (about
-#: 0.43 at 150 points) blurs four tight target clusters into one ring
-KDE_BANDWIDTH = 0.2
+#: Fig. 1's kernel: an isotropic Gaussian of this std (m), the same in every panel.  Not scipy's gaussian_kde,
+#: whose kernel is a factor of the points' covariance: a deterministic policy's end points in one tight cluster,
+#: or on Reacher2's diagonal between its two targets, make that kernel thinner than a grid cell, and the panel
+#: showed no density at all (session 26).  0.02 m is about what gaussian_kde(bw_method=0.2) gave Reacher4's
+#: panels, whose end points spread about 0.1 m.
+KDE_STD_M = 0.02
+
+
+def end_point_density(points, extent: float, bins: int, std: float = KDE_STD_M):
+    """Density of 2-D ``points`` on a ``bins`` × ``bins`` grid over [-extent, extent]²: a histogram smoothed by an
+    isotropic Gaussian of ``std`` (same units as the points), normalized to sum 1 over the grid (all zeros when
+    no point lies inside).  Returns (cell centres, density indexed [y, x]) for ``contourf``."""
+    import numpy as np
+    from scipy.ndimage import gaussian_filter
+
+    edges = np.linspace(-extent, extent, bins + 1)
+    counts, _, _ = np.histogram2d(points[:, 1], points[:, 0], bins=(edges, edges))  # rows y, columns x
+    density = gaussian_filter(counts, sigma=std / (edges[1] - edges[0]), mode="constant")
+    total = density.sum()
+    return (edges[:-1] + edges[1:]) / 2, density / total if total > 0 else density
 
 
 def plot_reacher(rows: List[Dict[str, str]], path: Path) -> bool:
@@ -443,7 +460,6 @@ def plot_reacher(rows: List[Dict[str, str]], path: Path) -> bool:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from scipy.stats import gaussian_kde
 
     from sb3_slil.metrics import reacher_targets
 
@@ -460,8 +476,6 @@ def plot_reacher(rows: List[Dict[str, str]], path: Path) -> bool:
         {(r["task"], "", r["evaluation"]) for r in rows})
     fig, axes = plt.subplots(len(lines), len(names), figsize=(2.3 * len(names), 2.5 * len(lines)), squeeze=False)
     extent, grid_n = 0.23, 80
-    xs = np.linspace(-extent, extent, grid_n)
-    gx, gy = np.meshgrid(xs, xs)
     for i, (task, n_demos, evaluation) in enumerate(lines):
         targets = reacher_targets(task)
         for j, name in enumerate(names):
@@ -476,11 +490,10 @@ def plot_reacher(rows: List[Dict[str, str]], path: Path) -> bool:
             ax.set_yticks([])
             if group:
                 points = np.concatenate([_floats(r["final_coordinates"]).reshape(-1, 2) for r in group])
-                try:
-                    kde = gaussian_kde(points.T, bw_method=KDE_BANDWIDTH)
-                    density = kde(np.vstack([gx.ravel(), gy.ravel()])).reshape(gx.shape)
-                    ax.contourf(gx, gy, density, levels=12, cmap="viridis")
-                except (np.linalg.LinAlgError, ValueError):  # too few or coincident points: show them as they are
+                centres, density = end_point_density(points, extent, grid_n)
+                if density.any():
+                    ax.contourf(centres, centres, density, levels=12, cmap="viridis")
+                else:  # every end point outside the panel: show them as they are
                     ax.set_facecolor("#440154")
                 ax.scatter(points[:, 0], points[:, 1], s=2, c="white", alpha=0.5, lw=0)
                 modes = np.mean([_floats(r["mode_frequencies"]) for r in group], axis=0)
