@@ -2,7 +2,6 @@
 best trial written into a hyperparameters file and read back."""
 
 import json
-import shutil
 import time
 
 import optuna
@@ -10,6 +9,7 @@ import pytest
 
 import tune  # benchmarks/tune.py: pytest's pythonpath (pyproject.toml) has benchmarks/
 from runner.cells import Cell
+from runner.provenance import without_named_entries
 from runner.seeds import EVAL_OFFSET, assert_disjoint
 from sb3_slil.baselines import make_learner
 from sb3_slil.common.zoo_config import entry_hyperparams, slil_hyperparams_file, zoo_config
@@ -177,31 +177,32 @@ def test_the_best_trial_is_written_as_a_named_entry_and_read_back(tmp_path):
     study = _finished_study(protocol, storage, "dril", [0.2, 0.7, 0.4])
     best = study.trials[1].user_attrs["hyperparams"]
     path = tmp_path / "dril.yml"
-    shutil.copy(tune.REPOSITORY / "sb3_slil" / "data" / "hyperparams" / "dril.yml", path)
+    # the repository's file less its own named entries (DRIL's Walker2d-v4-tuned since session 26): the file as
+    # a first write finds it
+    source = tune.REPOSITORY / "sb3_slil" / "data" / "hyperparams" / "dril.yml"
+    path.write_text(without_named_entries(source.read_text()))
     before = path.read_text()
-    # a name of its own: the repository's file may hold its own Walker2d-v4-tuned (DRIL's since session 26)
-    entry_name = f"{TASK}-test-tuned"
-    tune.write_best(protocol, storage=storage, path=path, entry=entry_name)
+    tune.write_best(protocol, storage=storage, path=path)
     text = path.read_text()
     assert text.startswith(before.rstrip("\n"))  # every old entry, anchor and comment stays as it was
     assert "Trial 1: scaled return 0.700" in text and "each 200,000 env steps on Walker2d-v4" in text
     assert zoo_config(path, TASK) == zoo_config(tune.REPOSITORY / "hyperparams" / "dril.yml", TASK)
     # the project's readers: RL-Zoo's split, and make_learner's keyword arguments
-    config = zoo_config(path, entry_name)
+    config = zoo_config(path, f"{TASK}-tuned")
     assert config.normalize_kwargs == {**best["normalize"], "gamma": best["gamma"]}
     assert config.algo_kwargs["learning_rate"] == best["learning_rate"]
     assert config.algo_kwargs["policy_kwargs"]["log_std_init"] == study.trials[1].params["log_std_init"]
-    entry = entry_hyperparams("dril", entry_name, path=path)
+    entry = entry_hyperparams("dril", f"{TASK}-tuned", path=path)
     assert {k: entry[k] for k in best if k != "normalize"} == {k: v for k, v in best.items() if k != "normalize"}
     slil_keys = set(zoo_config(slil_hyperparams_file(), TASK).algo_kwargs) - set(config.algo_kwargs)
     assert "lambda_gate" in slil_keys  # DRIL's builder drops SLIL's own keys, so its entry has none
     learner = make_learner("dril", TASK, n_demonstrations=4, seed=0, device="cpu", **entry)
     assert learner.learning_rate == best["learning_rate"] and learner.n_epochs == best["n_epochs"]
     # written once; replaced only when asked, as one block
-    with pytest.raises(ValueError, match=f"has an entry '{entry_name}' already"):
-        tune.write_best(protocol, storage=storage, path=path, entry=entry_name)
-    tune.write_best(protocol, storage=storage, path=path, entry=entry_name, force=True)
-    assert path.read_text().count(f"\n{entry_name}:") == 1
+    with pytest.raises(ValueError, match="has an entry 'Walker2d-v4-tuned' already"):
+        tune.write_best(protocol, storage=storage, path=path)
+    tune.write_best(protocol, storage=storage, path=path, force=True)
+    assert path.read_text().count(f"\n{TASK}-tuned:") == 1
 
 
 @HAND_MADE
