@@ -208,11 +208,12 @@ def test_dry_run_lists_the_grid_with_a_cpu_estimate(tmp_path, capsys, monkeypatc
     out = capsys.readouterr().out.strip().splitlines()
     listed = [line.split()[-1] for line in out[:-1]]
     # 7 methods x 3 seeds: Reacher2 at 25 demonstrations, Reacher4 at 25 and 4, HalfCheetah2 at 25; + the expert
-    # once per task and seed; + 2 mixture variants on each of those 4 task/demonstration settings x 3 seeds
-    assert len(listed) == 7 * 3 * (1 + 2 + 1) + 3 * 3 + 2 * 3 * 4 == 117
-    assert out[-1].startswith("117 cells: 0 done, 117 pending, about ") and "CPU-hours" in out[-1]
-    mixtures = mc.mixture_cells()
-    grid = [c for c in mc.grid() if c not in mixtures]  # the baselines' grid, the variants below
+    # once per task and seed; + 2 mixture variants on each of those 4 task/demonstration settings x 3 seeds;
+    # + 3 term variants on the 2 Reacher tasks at 25 demonstrations x 3 seeds
+    assert len(listed) == 7 * 3 * (1 + 2 + 1) + 3 * 3 + 2 * 3 * 4 + 3 * 2 * 3 == 135
+    assert out[-1].startswith("135 cells: 0 done, 135 pending, about ") and "CPU-hours" in out[-1]
+    variants = mc.mixture_cells() + mc.term_cells()
+    grid = [c for c in mc.grid() if c not in variants]  # the baselines' grid, the variants below
     assert [c.id for c in mc.grid()] == listed
     count = lambda **kv: sum(all(getattr(c, k) == v for k, v in kv.items()) for c in grid)  # noqa: E731
     assert count(task=mc.REACHER2) == 21 + 3 and count(task=mc.REACHER4) == 42 + 3
@@ -226,7 +227,7 @@ def test_dry_run_lists_the_grid_with_a_cpu_estimate(tmp_path, capsys, monkeypatc
     # no overrides but the demo batch of GAIL's cells whose demonstrations are too few for its default
     assert all(not c.overrides or c.kwargs == {"demo_batch_size": 128} for c in grid)
     assert grid[0].method == "expert"
-    assert mc.grid()[-24:] == mc.mixture_cells()
+    assert mc.grid()[-42:] == mc.mixture_cells() + mc.term_cells()
     # every cell costs something, a 1M-step cell more than a 200k one
     assert mc.budget(grid[-1]) > mc.budget(grid[10]) > mc.budget(grid[0]) > 0
 
@@ -243,7 +244,28 @@ def test_mixture_variants_are_named_by_their_overrides():
     experiment, slil_cells = mc.EXPERIMENTS[0], [c for c in cells if c.method == "slil"]
     assert sweep._select(mc.grid(), ["variant=slil_mixture"], experiment) == slil_cells
     assert all(not c.overrides for c in sweep._select(mc.grid(), ["variant=slil"], experiment))
-    assert len(sweep._select(mc.grid(), ["method=slil"], experiment)) == 12 + 12
+    assert len(sweep._select(mc.grid(), ["method=slil"], experiment)) == 12 + 12 + 12  # + its 2 term variants
+
+
+def test_term_variants_turn_one_term_off_on_reacher():
+    cells = mc.term_cells()
+    assert len(cells) == 3 * 2 * 3 and len({c.id for c in cells}) == len(cells)
+    assert {(c.task, c.n_demonstrations) for c in cells} == {(mc.REACHER2, 25), (mc.REACHER4, 25)}
+    assert {c.timesteps for c in cells} == {200_000}
+    named = {mc.variant_of({"method": c.method, "overrides": json.dumps(c.kwargs)}) for c in cells}
+    assert named == {"slil_bc_only", "slil_density_only", "dril_no_bc"}
+    # SLIL's variants are its ablation table's learners, so they train exactly what the ablation does
+    from sb3_slil.slil.slil import ABLATIONS
+
+    assert mc.TERM_VARIANTS["slil_bc_only"][1] == ABLATIONS["bc_only"]
+    assert mc.TERM_VARIANTS["slil_density_only"][1] == ABLATIONS["density_only"]
+    assert mc.variant_of({"method": "dril", "overrides": json.dumps({"bc_coef": 0.0})}) == "dril_no_bc"
+    assert mc.variant_of({"method": "dril", "overrides": "{}"}) == "dril"
+    # none of them is a baseline's or a mixture's cell, and --only variant= picks them alone
+    assert not {c.id for c in cells} & {c.id for c in mc.grid() if c not in cells}
+    experiment = mc.EXPERIMENTS[0]
+    picked = sweep._select(mc.grid(), ["variant=dril_no_bc", "task=sb3_slil/Reacher2-v0"], experiment)
+    assert [c.seed for c in picked] == [0, 1, 2] and all(c.kwargs == {"bc_coef": 0.0} for c in picked)
 
 
 def test_overrides_the_cell_sets_itself_are_refused():

@@ -22,7 +22,12 @@ The reference every learner (and the expert's own rows) is compared with is the 
 it records demonstrations, played on ``N_EVAL`` *other* evaluation env seeds of the cell's seed (the reference
 sample): a learner's EMD is then between two independent samples, like the floor.
 
+After the baselines come two groups of named variants (``--only variant=NAME``): the mixture policy
+(:data:`MIXTURE_VARIANTS`) and, on Reacher, each term of SLIL alone and DRIL without its BC term
+(:data:`TERM_VARIANTS`), which say what moves the modes.
+
     python benchmarks/sweep.py mode_coverage [--workers 2] [--only task=sb3_slil/Reacher4-v0]
+    python benchmarks/sweep.py mode_coverage --only task=sb3_slil/Reacher2-v0 --only variant=slil_bc_only
     python benchmarks/sweep.py mode_coverage --report-only
 """
 
@@ -71,6 +76,18 @@ MIXTURE_VARIANTS = {
     "slil_mixture": ("slil", {"policy": "MixtureMlpPolicy", "policy_kwargs": {"n_components": 4}}),
     "bc_mixture": ("bc", {"policy": "MixtureMlpPolicy", "policy_kwargs": {"n_components": 4}}),
 }
+#: Which term moves the modes (issue 29: "which term — BC or the density reward — moves the modes"): SLIL with
+#: one of its two terms off (``sb3_slil.slil.slil.ABLATIONS``: same learner, network and BC samples) and DRIL
+#: without its BC term (its ensemble-variance reward alone), 18 cells after the mixtures' on the two Reacher
+#: tasks at 25 demonstrations, where a 200k cell is about 3 CPU-minutes; HalfCheetah2 is left out for cost.
+TERM_VARIANTS = {
+    "slil_bc_only": ("slil", {"use_density_reward": False}),
+    "slil_density_only": ("slil", {"bc_coef": 0.0}),
+    "dril_no_bc": ("dril", {"bc_coef": 0.0}),
+}
+TERM_TASKS = (REACHER2, REACHER4)
+#: every named variant: name -> (method, overrides)
+VARIANTS = {**MIXTURE_VARIANTS, **TERM_VARIANTS}
 
 
 @functools.lru_cache(maxsize=None)
@@ -100,10 +117,11 @@ def _method_overrides(task: str, method: str, n_demos: int, overrides=None):
     return {**(overrides or {}), "demo_batch_size": 2 ** (transitions.bit_length() - 1)}
 
 
-def _learner_cells(tasks, methods, overrides=None) -> List[Cell]:
+def _learner_cells(tasks, methods, overrides=None, demonstrations=None) -> List[Cell]:
     return [Cell.make("mode_coverage", task, method, n_demos, seed, 0 if method == "bc" else timesteps(task),
                       _method_overrides(task, method, n_demos, overrides))
-            for seed in SEEDS for task in tasks for n_demos in DEMONSTRATIONS[task] for method in methods]
+            for seed in SEEDS for task in tasks for n_demos in (demonstrations or DEMONSTRATIONS[task])
+            for method in methods]
 
 
 def mixture_cells() -> List[Cell]:
@@ -112,13 +130,19 @@ def mixture_cells() -> List[Cell]:
             for cell in _learner_cells(TASKS, [base], overrides)]
 
 
+def term_cells() -> List[Cell]:
+    """The cells of :data:`TERM_VARIANTS` (Reacher2 and Reacher4, 25 demonstrations)."""
+    return [cell for base, overrides in TERM_VARIANTS.values()
+            for cell in _learner_cells(TERM_TASKS, [base], overrides, demonstrations=(25,))]
+
+
 def grid() -> List[Cell]:
     """The expert's cells first (cheap: they measure the reference), then Reacher's cells one seed of every
     method before the next seed, then HalfCheetah2's (1M env steps each), so a sweep cut short has the Reacher4
     figure first."""
     experts = [Cell.make("mode_coverage", task, EXPERT, None, seed, 0) for seed in SEEDS for task in TASKS]
     cells = experts + _learner_cells([REACHER4, REACHER2], METHODS) + _learner_cells([CHEETAH2], METHODS)
-    return cells + mixture_cells()
+    return cells + mixture_cells() + term_cells()
 
 
 #: CPU time of an env step relative to PPO's in a cell (the registry's ``cost``), for --dry-run
@@ -379,17 +403,17 @@ def cell_variant(cell: Cell) -> str:
 
 
 def variant_of(row: Dict[str, str]) -> str:
-    """The name a row's cell is reported under: its method, or the :data:`MIXTURE_VARIANTS` name whose method
-    and overrides it has."""
+    """The name a row's cell is reported under: its method, or the :data:`VARIANTS` name whose method and
+    overrides it has."""
     overrides = json.loads(row.get("overrides") or "{}")
-    for name, (base, extra) in MIXTURE_VARIANTS.items():
+    for name, (base, extra) in VARIANTS.items():
         if row["method"] == base and all(overrides.get(k) == v for k, v in extra.items()):
             return name
     return row["method"]
 
 
 #: the report's order of names
-ORDER = (EXPERT, *METHODS, *MIXTURE_VARIANTS)
+ORDER = (EXPERT, *METHODS, *VARIANTS)
 
 
 def _newest(rows: List[Dict[str, str]]) -> List[Dict[str, str]]:
