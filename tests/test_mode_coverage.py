@@ -367,3 +367,9 @@ def test_fig1_density_shows_tight_or_collinear_end_points(spread):
 def test_fig1_density_is_empty_when_every_point_is_off_the_panel():
     _, density = mc.end_point_density(np.array([[1.0, 1.0], [2.0, -2.0]]), extent=0.23, bins=20)
     assert not density.any()
+
+
+def test_every_reported_name_has_a_look_of_its_own():
+    looks = [tuple(sorted(mc.plot_style(name).items())) for name in mc.ORDER]
+    assert len(set(looks)) == len(mc.ORDER)  # more names than matplotlib's 10 colours, none drawn alike
+    assert mc.plot_style(mc.EXPERT)["color"] == "black"

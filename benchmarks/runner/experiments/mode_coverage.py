@@ -416,6 +416,16 @@ def variant_of(row: Dict[str, str]) -> str:
 ORDER = (EXPERT, *METHODS, *VARIANTS)
 
 
+def plot_style(name: str) -> Dict[str, str]:
+    """A name's colour, marker and line style in every figure: fixed by its place in :data:`ORDER` (not by which
+    names a panel has), and past matplotlib's 10 colours the marker and line style change, so no two names
+    look alike."""
+    if name == EXPERT:
+        return {"color": "black", "marker": "o", "linestyle": "-"}
+    i = ORDER.index(name) if name in ORDER else len(ORDER)
+    return {"color": f"C{i % 10}", "marker": "os^D"[i // 10 % 4], "linestyle": ("-", "--", ":", "-.")[i // 10 % 4]}
+
+
 def _newest(rows: List[Dict[str, str]]) -> List[Dict[str, str]]:
     """The evaluation rows (not the curves) of each (task, demonstrations, variant) at its newest package
     version: seeds of different code are not averaged together."""
@@ -562,7 +572,7 @@ def plot_half_cheetah(rows: List[Dict[str, str]], path: Path) -> bool:
     for i, n_demos in enumerate(demos):
         for j, evaluation in enumerate(EVALUATIONS):
             ax = axes[i][j]
-            for c, name in enumerate(n for n in ORDER if any(variant_of(r) == n for r in rows)):
+            for name in (n for n in ORDER if any(variant_of(r) == n for r in rows)):
                 group = [r for r in rows if r["evaluation"] == evaluation and variant_of(r) == name
                          and (name == EXPERT or r["n_demonstrations"] == n_demos)]
                 if not group:
@@ -570,11 +580,12 @@ def plot_half_cheetah(rows: List[Dict[str, str]], path: Path) -> bool:
                 sample = np.concatenate([_floats(r["visited_sample"]) for r in group])
                 forward = np.mean([_floats(r["mode_frequencies"])[0] for r in group])
                 label = f"{name} (forward {forward:.2f})"
-                style = {"color": "black", "lw": 2.0} if name == EXPERT else {"color": f"C{c % 10}", "lw": 1.2}
+                look = plot_style(name)
+                style = {"color": look["color"], "ls": look["linestyle"], "lw": 2.0 if name == EXPERT else 1.2}
                 try:
                     ax.plot(xs, gaussian_kde(sample)(xs), label=label, **style)
                 except (np.linalg.LinAlgError, ValueError):
-                    ax.axvline(float(np.mean(sample)), ls=":", label=label, **style)
+                    ax.axvline(float(np.mean(sample)), label=label, **{**style, "ls": ":"})
             ax.axvline(0.0, color="gray", lw=0.6, ls="--")
             ax.set_xlabel("x-velocity (m/s)")
             ax.set_ylabel("density")
@@ -628,13 +639,13 @@ def plot_emd_return(rows: List[Dict[str, str]], path: Path) -> bool:
         for i, evaluation in enumerate(EVALUATIONS):
             ax = axes[i][j]
             names = [n for n in ORDER if (task, n_demos if n != EXPERT else "", n, evaluation) in means]
-            for c, name in enumerate(names):
+            for name in names:
                 entry = means[(task, n_demos if name != EXPERT else "", name, evaluation)]
                 if "emd_to_expert" not in entry or "scaled_return" not in entry:
                     continue
                 (x, dx, _), (y, dy, _) = entry["emd_to_expert"], entry["scaled_return"]
-                color = "black" if name == EXPERT else f"C{c % 10}"
-                ax.errorbar(x, y, xerr=dx, yerr=dy, fmt="o", color=color, ms=5, capsize=2,
+                look = plot_style(name)
+                ax.errorbar(x, y, xerr=dx, yerr=dy, fmt=look["marker"], color=look["color"], ms=5, capsize=2,
                             label=f"{name} ({len(entry['seeds'])})")
             for key, style in (("emd_floor", ":"), ("emd_ceiling", "--")):
                 if np.isfinite(references[key]):
