@@ -85,7 +85,7 @@ TERM_VARIANTS = {
     "slil_density_only": ("slil", {"bc_coef": 0.0}),
     "dril_no_bc": ("dril", {"bc_coef": 0.0}),
 }
-TERM_TASKS = (REACHER2, REACHER4)
+TERM_TASKS, TERM_DEMONSTRATIONS = (REACHER2, REACHER4), (25,)
 #: every named variant: name -> (method, overrides)
 VARIANTS = {**MIXTURE_VARIANTS, **TERM_VARIANTS}
 
@@ -133,7 +133,7 @@ def mixture_cells() -> List[Cell]:
 def term_cells() -> List[Cell]:
     """The cells of :data:`TERM_VARIANTS` (Reacher2 and Reacher4, 25 demonstrations)."""
     return [cell for base, overrides in TERM_VARIANTS.values()
-            for cell in _learner_cells(TERM_TASKS, [base], overrides, demonstrations=(25,))]
+            for cell in _learner_cells(TERM_TASKS, [base], overrides, demonstrations=TERM_DEMONSTRATIONS)]
 
 
 def grid() -> List[Cell]:
