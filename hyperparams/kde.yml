@@ -1,0 +1,1 @@
+../sb3_slil/data/hyperparams/kde.yml
