@@ -29,28 +29,36 @@ def test_grids_default_to_slil_yml_and_leave_out_the_values_the_long_cells_have(
         (m, s, 2_000_000, 18) for s in (0, 1, 2) for m in ("gail", "slil")]
     assert all(c.overrides == () and c.task == "Walker2d-v4" for c in budget)
     lambdas = stability.lambda_grid()
-    assert sorted({dict(c.overrides)["lambda_gate"] for c in lambdas}) == [1, 3, 5]  # slil.yml's λ is 2
-    assert len(lambdas) == 9 and {c.timesteps for c in lambdas} == {500_000}
+    swept = [c for c in lambdas if not stability.is_control(c.kwargs)]
+    assert sorted({dict(c.overrides)["lambda_gate"] for c in swept}) == [1, 3, 5]  # slil.yml's λ is 2
+    assert len(swept) == 9 and {c.timesteps for c in lambdas} == {500_000}
+    # the controls: the density reward off at λ 1, 2 (the setting's own: no long cell has it) and 5, after the
+    # sweep's cells, one seed of each λ before the next seed
+    controls = lambdas[len(swept):]
+    assert [(c.seed, c.kwargs) for c in controls] == [
+        (s, {"lambda_gate": v, "use_density_reward": False}) for s in (0, 1, 2) for v in (1, 2, 5)]
     rates = stability.lr_grid()
     for method in ("slil", "gail"):  # slil.yml's 3e-4 is the long cells'
         assert sorted(dict(c.overrides)["learning_rate"] for c in rates if c.method == method) == \
             sorted([3e-5, 1e-4, 1e-3, 3e-3] * 3)
-    assert len({c.id for c in budget + lambdas + rates}) == 6 + 9 + 24
+    assert len({c.id for c in budget + lambdas + rates}) == 6 + 18 + 24
 
 
 def test_grids_run_on_the_tuned_entry_where_there_is_one(tuned):
     budget = stability.budget_grid()
     assert {c.method: c.kwargs for c in budget} == TUNED
     lambdas = stability.lambda_grid()
-    assert sorted({c.kwargs["lambda_gate"] for c in lambdas}) == [1, 2, 5]  # the entry's λ is 3
-    assert all({k: v for k, v in c.kwargs.items() if k != "lambda_gate"} == {"learning_rate": 1e-4, "n_steps": 256}
-               for c in lambdas)
+    swept = [c for c in lambdas if not stability.is_control(c.kwargs)]
+    assert sorted({c.kwargs["lambda_gate"] for c in swept}) == [1, 2, 5]  # the entry's λ is 3
+    assert all({k: v for k, v in c.kwargs.items() if k not in ("lambda_gate", "use_density_reward")}
+               == {"learning_rate": 1e-4, "n_steps": 256} for c in lambdas)
     rates = {(c.method, c.kwargs["learning_rate"]) for c in stability.lr_grid()}
     assert ("slil", 1e-4) not in rates and ("slil", 3e-4) in rates
     assert ("gail", 3e-4) not in rates and ("gail", 1e-4) in rates
     assert {stability.lr_variant(c) for c in stability.lr_grid() if c.method == "gail"} == {
         "gail_lr3e-05", "gail_lr0.0001", "gail_lr0.001", "gail_lr0.003"}
-    assert {stability.lambda_variant(c) for c in lambdas} == {"lambda1", "lambda2", "lambda5"}
+    assert {stability.lambda_variant(c) for c in lambdas} == {
+        "lambda1", "lambda2", "lambda5", "lambda1_bc_alone", "lambda2_bc_alone", "lambda5_bc_alone"}
 
 
 def test_setting_reads_the_named_entry_and_falls_back_to_slil_yml(monkeypatch, tmp_path):
@@ -71,7 +79,7 @@ def test_setting_reads_the_named_entry_and_falls_back_to_slil_yml(monkeypatch, t
 
 def test_dry_run_lists_each_grid(capsys, monkeypatch):
     monkeypatch.setattr(stability, "setting", lambda method: ("slil.yml", {}))
-    for name, count in ((stability.BUDGET, 6), (stability.LAMBDA, 9), (stability.LR, 24)):
+    for name, count in ((stability.BUDGET, 6), (stability.LAMBDA, 18), (stability.LR, 24)):
         assert sweep.main([name, "--dry-run"]) == 0
         out = capsys.readouterr().out
         assert f"{count} cells: " in out
@@ -139,7 +147,9 @@ def test_lambda_report_takes_the_settings_own_lambda_from_the_long_cells_cut_at_
     ten = [0.5] * 10
     lam = (_rows(stability.LAMBDA, "slil", 0, ten, {"lambda_gate": 1})
            + _rows(stability.LAMBDA, "slil", 1, [0.2] * 10, {"lambda_gate": 1})
-           + _rows(stability.LAMBDA, "slil", 0, [0.9] * 5, {"lambda_gate": 5}))  # cut short: still running
+           + _rows(stability.LAMBDA, "slil", 0, [0.9] * 5, {"lambda_gate": 5})  # cut short: still running
+           # the control at λ 1 (density reward off): its own row, under the same setting's name
+           + _rows(stability.LAMBDA, "slil", 0, [0.8] * 10, {"lambda_gate": 1, "use_density_reward": False}))
     # a 2M cell at slil.yml's λ 2: 0.6 to 500k, 1.0 after it (which the 500k point must not see)
     long = _rows(stability.BUDGET, "slil", 0, [0.6] * 10 + [1.0] * 30)
     write_rows(tmp_path / f"{stability.LAMBDA}.csv", lam)
@@ -148,9 +158,30 @@ def test_lambda_report_takes_the_settings_own_lambda_from_the_long_cells_cut_at_
     text = (tmp_path / "RESULTS.md").read_text()
     table = [line for line in text.splitlines() if line.startswith("| 1 |") or line.startswith("| 2 |")
              or line.startswith("| 5 |")]
-    assert table == ["| 1 | slil.yml | `p` | 0, 1 | 0.35 ± 0.15 | never (0/2) | 0.000 ± 0.000 |",
-                     "| 2 | slil.yml | `p` | 0 | 0.60 | never (0/1) | 0.000 |"]
+    assert table == ["| 1 | on | slil.yml | `p` | 0, 1 | 0.35 ± 0.15 | never (0/2) | 0.000 ± 0.000 |",
+                     "| 1 | off | slil.yml | `p` | 0 | 0.80 | 50k | 0.000 |",
+                     "| 2 | on | slil.yml | `p` | 0 | 0.60 | never (0/1) | 0.000 |"]
     assert (tmp_path / f"{stability.LAMBDA}.png").is_file()
+
+
+def test_a_control_curve_is_dashed_in_the_colour_of_the_cell_it_controls(monkeypatch, tmp_path):
+    import matplotlib.figure
+
+    from runner import reporting
+
+    saved = []
+    real_savefig = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda fig, *args, **kwargs: (saved.append(fig), real_savefig(fig, *args, **kwargs)))
+    rows = []
+    for label, value in (("λ=1", 0.2), ("λ=2", 0.9), ("λ=1, BC alone", 0.7)):
+        rows += [{**r, "method": label} for r in _rows(stability.LAMBDA, "slil", 0, [value] * 3)]
+    reporting.plot_curves(rows, tmp_path / "c.png", ["Walker2d-v4"], ["λ=1", "λ=2"],
+                          dashed={"λ=1, BC alone": "λ=1"})
+    lines = {line.get_label(): line for line in saved[0].axes[0].get_lines()}
+    control, partner, other = lines["λ=1, BC alone (1 seed)"], lines["λ=1 (1 seed)"], lines["λ=2 (1 seed)"]
+    assert control.get_linestyle() == "--" and partner.get_linestyle() == other.get_linestyle() == "-"
+    assert control.get_color() == partner.get_color() != other.get_color()
 
 
 def test_lr_report_and_budget_report(monkeypatch, tmp_path):

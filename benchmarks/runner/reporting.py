@@ -11,7 +11,7 @@ import json
 import os
 import re
 from pathlib import Path
-from typing import Dict, Iterable, List
+from typing import Dict, Iterable, List, Optional
 
 from runner.provenance import command_line, machine
 
@@ -195,7 +195,8 @@ def seed_curves(rows: List[Dict[str, str]], task: str, n_demonstrations: str, me
     return curves
 
 
-def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods, levels=None, panel_title=None) -> None:
+def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods, levels=None, panel_title=None,
+                dashed: Optional[Dict[str, str]] = None) -> None:
     """Learning curves (scaled return, mean over seeds with their min-max band), one panel per task and number
     of demonstrations, each method at its newest package version; a method evaluated once (BC: no env steps) is
     a dashed level; expert 1, random 0.
@@ -203,6 +204,8 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods, levels=N
     :param levels: ``{task: [(label, scaled return), ...]}``, black horizontal lines drawn in every panel of
         that task (the comparison's learner ceilings); a task without an entry gets none.
     :param panel_title: ``panel_title(task, n_demonstrations) -> str``; default "TASK, N demonstrations".
+    :param dashed: ``{method: partner}``: more methods, drawn after ``methods`` as dashed curves in the colour of
+        their partner in ``methods`` (a control beside the cell it controls).
     """
     import matplotlib
 
@@ -221,7 +224,10 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods, levels=N
         for j, task in enumerate(tasks):
             ax = axes[i][j]
             drawn = 0
-            for color, method in enumerate(methods):
+            for position, method in enumerate([*methods, *(dashed or {})]):
+                partner = (dashed or {}).get(method)
+                color = list(methods).index(partner) if partner in methods else position
+                style = "--" if partner is not None else "-"
                 curves = seed_curves(rows, task, n_demos, method, newest.get((task, n_demos, method)))
                 if not curves:
                     continue
@@ -234,7 +240,7 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods, levels=N
                     ax.axhline(values.mean(), color=f"C{color}", ls="--", label=label)
                     ax.axhspan(values.min(), values.max(), color=f"C{color}", alpha=0.1)
                 else:
-                    ax.plot(steps, values.mean(0), color=f"C{color}", label=label)
+                    ax.plot(steps, values.mean(0), color=f"C{color}", ls=style, label=label)
                     ax.fill_between(steps, values.min(0), values.max(0), color=f"C{color}", alpha=0.15)
                 drawn += 1
             # black, in styles no method curve or reference line uses, so a ceiling never reads as a method

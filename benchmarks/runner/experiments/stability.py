@@ -3,7 +3,11 @@
 - ``stability_lambda`` (Fig. 11): SLIL with the density-reward gate λ ∈ {1, 2, 3, 5} (``lambda_gate``: the
   density term is on in the PPO iterations i with i mod λ == 0), seeds 0-2, 500k env steps.  Per λ: the final
   scaled return, the env steps to first reach 0.8, and the fluctuation (std of the last 5 evaluations within a
-  seed, mean over seeds).
+  seed, mean over seeds).  Beside each λ in :data:`LAMBDA_CONTROLS` a control cell with the density reward off
+  (``use_density_reward=False``, SLIL's own ``bc_only`` ablation at that λ): λ also sets how much BC training an
+  env step buys (an iteration whose gate is closed trains BC alone, ``n_epochs × n_steps / bc_batch_size``
+  gradient steps, and collects no rollout), so at a fixed env-step budget a larger λ is also more BC; the
+  control at the same λ tells that apart from what the density term does.
 - ``stability_lr`` (Fig. 12): SLIL and GAIL with the policy's (PPO's) learning rate at {3e-5, 1e-4, 3e-4, 1e-3,
   3e-3}, seeds 0-2, 500k env steps: final scaled return against learning rate.  GAIL's discriminator keeps its
   setting's learning rate (``disc_lr``): the paper varies the policy's.
@@ -54,6 +58,9 @@ TASK, N_DEMONSTRATIONS, SEEDS = "Walker2d-v4", 18, (0, 1, 2)
 ENTRY = "Walker2d-v4-tuned"
 METHODS = ("slil", "gail")
 LAMBDAS = (1, 2, 3, 5)
+#: the λ values that get a control cell with the density reward off (the BC term alone at that λ)
+LAMBDA_CONTROLS = (1, 2, 5)
+BC_ALONE = {"use_density_reward": False}
 LEARNING_RATES = (3e-5, 1e-4, 3e-4, 1e-3, 3e-3)
 SWEEP_TIMESTEPS, LONG_TIMESTEPS = 500_000, 2_000_000
 #: the paper's threshold for "reached": env steps to the first evaluation at or above it
@@ -119,8 +126,18 @@ def budget_grid() -> List[Cell]:
 def lambda_grid() -> List[Cell]:
     _, base = setting("slil")
     own = effective(base, "lambda_gate")
-    return [_cell(LAMBDA, "slil", seed, SWEEP_TIMESTEPS, {**base, "lambda_gate": value})
-            for seed in SEEDS for value in LAMBDAS if value != own]
+    swept = [_cell(LAMBDA, "slil", seed, SWEEP_TIMESTEPS, {**base, "lambda_gate": value})
+             for seed in SEEDS for value in LAMBDAS if value != own]
+    # the controls after the sweep (its cells were run first); the setting's own λ has one too, as no long
+    # cell trains without the density reward
+    controls = [_cell(LAMBDA, "slil", seed, SWEEP_TIMESTEPS, {**base, "lambda_gate": value, **BC_ALONE})
+                for seed in SEEDS for value in LAMBDA_CONTROLS]
+    return swept + controls
+
+
+def is_control(kwargs: Dict[str, Any]) -> bool:
+    """Whether a cell's overrides are a λ control (the density reward off)."""
+    return kwargs.get("use_density_reward") is False
 
 
 def lr_grid() -> List[Cell]:
@@ -135,7 +152,8 @@ def lr_grid() -> List[Cell]:
 
 
 def lambda_variant(cell: Cell) -> str:
-    return f"lambda{effective(cell.kwargs, 'lambda_gate')}"
+    control = "_bc_alone" if is_control(cell.kwargs) else ""
+    return f"lambda{effective(cell.kwargs, 'lambda_gate')}{control}"
 
 
 def lr_variant(cell: Cell) -> str:
@@ -254,7 +272,11 @@ def lambda_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
 
     results_dir = Path(results_dir)
     rows = [r for r in rows if r.get("cell_id") and r.get("experiment", LAMBDA) == LAMBDA]
-    points = swept_points(rows, _read(results_dir, BUDGET), "lambda_gate", methods=("slil",))
+    controls = [r for r in rows if is_control(json.loads(r.get("overrides") or "{}"))]
+    points = swept_points([r for r in rows if r not in controls], _read(results_dir, BUDGET), "lambda_gate",
+                          methods=("slil",))
+    control_points = swept_points([_without_control_key(r) for r in controls], [], "lambda_gate",
+                                  methods=("slil",))
     newest = _newest_setting(points)
     lines = [f"![SLIL with several lambda]({LAMBDA}.png)", ""] if points else []
     lines += [f"SLIL on {TASK}, {N_DEMONSTRATIONS} demonstrations, {SWEEP_TIMESTEPS:,} env steps, "
@@ -263,23 +285,41 @@ def lambda_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
               f"std over seeds. Reached {REACHED}: env steps of the first evaluation at or above it, mean over "
               f"the seeds that did. Fluctuation: std of a seed's last {FLUCTUATION_TAIL} evaluations, mean ± std "
               "over seeds. The setting's own λ comes from the `stability_budget` cells, cut at "
-              f"{SWEEP_TIMESTEPS:,} env steps.", "",
-              "| λ | setting | package | seeds | final scaled return | reached 0.8 at | fluctuation |",
-              "|---:|---|---|---|---:|---:|---:|"]
-    for (_, value, name, package), entry in sorted(points.items(), key=lambda kv: (kv[0][1], kv[0][2:])):
+              f"{SWEEP_TIMESTEPS:,} env steps. Density reward off: the control at that λ, the same setting with "
+              "`use_density_reward=False` (the BC term alone: a larger λ is also more BC gradient steps per env "
+              "step; dashed in the plot).", "",
+              "| λ | density reward | setting | package | seeds | final scaled return | reached 0.8 at | "
+              "fluctuation |",
+              "|---:|---|---|---|---|---:|---:|---:|"]
+    both = [(key, entry, "on") for key, entry in points.items()]
+    both += [(key, entry, "off") for key, entry in control_points.items()]
+    for (_, value, name, package), entry, density in sorted(both, key=lambda k: (k[0][1], k[2] == "off",
+                                                                                   k[0][2:])):
         seeds = entry["seeds"]
-        lines.append(f"| {value:g} | {name} | `{package}` | "
+        lines.append(f"| {value:g} | {density} | {name} | `{package}` | "
                      f"{', '.join(str(s['seed']) for s in sorted(seeds, key=lambda s: s['seed']))} | "
                      f"{mean_std(s['final'] for s in seeds)} | {_reached_text(seeds)} | "
                      f"{mean_std((s['fluctuation'] for s in seeds), digits=3)} |")
-    if not points:
-        lines.append("| — | not run yet | | | | | |")
+    if not both:
+        lines.append("| — | | not run yet | | | | | |")
     drawn = {key: entry for key, entry in points.items() if key[2:] == newest.get(key[0])}
+    drawn_controls = {key: entry for key, entry in control_points.items() if key[2:] == newest.get(key[0])}
     labels = sorted({f"λ={key[1]:g}" for key in drawn}, key=lambda s: float(s[2:]))
-    plot_curves(_as_curve_rows(drawn, lambda key: f"λ={key[1]:g}"), results_dir / f"{LAMBDA}.png", [TASK], labels,
+    control_labels = {f"λ={key[1]:g}, BC alone": f"λ={key[1]:g}" for key in sorted(drawn_controls,
+                                                                                  key=lambda k: k[1])}
+    plot_curves(_as_curve_rows(drawn, lambda key: f"λ={key[1]:g}")
+                + _as_curve_rows(drawn_controls, lambda key: f"λ={key[1]:g}, BC alone"),
+                results_dir / f"{LAMBDA}.png", [TASK], labels, dashed=control_labels,
                 panel_title=lambda task, n: f"SLIL, {task}, {n} demonstrations, by λ")
     write_section(LAMBDA, "Stability: SLIL's λ (Fig. 11; issue 30)", lines + _settings_lines(rows, LAMBDA),
                   path=results_dir / "RESULTS.md")
+
+
+def _without_control_key(row: Dict[str, str]) -> Dict[str, str]:
+    """A control cell's row with ``use_density_reward`` out of its overrides, so that its setting is named as
+    the sweep's cells' are."""
+    kwargs = {k: v for k, v in json.loads(row.get("overrides") or "{}").items() if k != "use_density_reward"}
+    return {**row, "overrides": json.dumps(kwargs, sort_keys=True)}
 
 
 def _newest_setting(points: Dict[tuple, Dict[str, Any]]) -> Dict[str, tuple]:
