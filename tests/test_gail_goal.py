@@ -13,7 +13,7 @@ from runner.experiments import gail_goal
 from runner.reporting import write_rows
 
 
-def test_grid_changes_one_thing_at_a_time(capsys):
+def test_grid_changes_one_thing_at_a_time(capsys, tmp_path):
     cells = gail_goal.grid()
     assert [(gail_goal.variant(c), c.seed, c.timesteps) for c in cells] == [
         ("base", 0, 2_000_000), ("base", 1, 2_000_000), ("base", 2, 2_000_000),
@@ -27,7 +27,7 @@ def test_grid_changes_one_thing_at_a_time(capsys):
                           "max_grad_norm": 1, "vf_coef": 0.871923, "n_envs": 1,
                           "normalize": {"norm_obs": True, "norm_reward": True}}
     assert gail_goal.variant_of({"learning_rate": 1e-3}) == "other"
-    assert sweep.main([gail_goal.NAME, "--dry-run"]) == 0
+    assert sweep.main([gail_goal.NAME, "--dry-run", "--results-dir", str(tmp_path)]) == 0  # none done there
     assert "9 cells: 0 done, 9 pending" in capsys.readouterr().out
     with pytest.raises(ValueError, match="takes no --set"):
         gail_goal.check_override("learning_rate", 1e-3)

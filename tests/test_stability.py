@@ -184,6 +184,27 @@ def test_a_control_curve_is_dashed_in_the_colour_of_the_cell_it_controls(monkeyp
     assert control.get_color() == partner.get_color() != other.get_color()
 
 
+def test_a_long_ceiling_label_widens_the_panel_instead_of_squeezing_its_curves(monkeypatch, tmp_path):
+    import matplotlib.figure
+
+    from runner import reporting
+
+    saved = []
+    real_savefig = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda fig, *args, **kwargs: (saved.append(fig), real_savefig(fig, *args, **kwargs)))
+    rows = [{**r, "method": "gail"} for r in _rows(stability.BUDGET, "gail", 0, [0.1] * 3)]
+    reporting.plot_curves(rows, tmp_path / "short.png", ["Walker2d-v4"], ["gail"])
+    long = {"Walker2d-v4": [("PPO on the true reward, zoo_tuned, 1,000k env steps (3 seeds)", 0.7)]}
+    reporting.plot_curves(rows, tmp_path / "long.png", ["Walker2d-v4"], ["gail"], levels=long)
+    (short_fig, long_fig) = saved
+    short_axes, long_axes = short_fig.axes[0], long_fig.axes[0]
+    width = [fig.get_figwidth() * ax.get_position().width for fig, ax in ((short_fig, short_axes),
+                                                                         (long_fig, long_axes))]
+    assert width[1] >= 0.95 * width[0]  # the curves' axes keep their width; the figure grows for the legend
+    assert long_fig.get_figwidth() > short_fig.get_figwidth()
+
+
 def test_lr_report_and_budget_report(monkeypatch, tmp_path):
     monkeypatch.setattr(stability, "setting", lambda method: ("slil.yml", {}))
     lr = (_rows(stability.LR, "gail", 0, [0.1] * 10, {"learning_rate": 1e-3}, rollout=16_384)

@@ -218,8 +218,16 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods, levels=N
     newest = newest_packages(rows)
     if not tasks:
         return
-    # each panel's legend sits to its right, where it cannot hide a curve (inside, it covered the low ones)
-    fig, axes = plt.subplots(len(demos), len(tasks), figsize=(6.2 * len(tasks), 3.4 * len(demos)), squeeze=False)
+    # each panel's legend sits to its right, where it cannot hide a curve (inside, it covered the low ones); a
+    # panel is widened by its longest label (about 0.08 inch a character at fontsize 7), so that a long
+    # ceiling label does not squeeze the curves into a strip
+    longest = max([len(f"{m} (3 seeds)") for m in [*methods, *(dashed or {})]]
+                  + [len(label) for task in tasks for label, _ in (levels or {}).get(task, [])])
+    width = 6.2 + max(0, longest - 25) * 0.08
+    # constrained layout keeps each legend outside its panel beside it (tight_layout let a legend run into the
+    # next panel)
+    fig, axes = plt.subplots(len(demos), len(tasks), figsize=(width * len(tasks), 3.4 * len(demos)), squeeze=False,
+                             layout="constrained")
     for i, n_demos in enumerate(demos):
         for j, task in enumerate(tasks):
             ax = axes[i][j]
@@ -258,7 +266,6 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods, levels=N
                 ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
             else:
                 ax.text(0.5, 0.5, "no finished cells yet", ha="center", va="center", transform=ax.transAxes)
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
