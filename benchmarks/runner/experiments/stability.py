@@ -137,7 +137,7 @@ def lambda_grid() -> List[Cell]:
 
 def is_control(kwargs: Dict[str, Any]) -> bool:
     """Whether a cell's overrides are a λ control (the density reward off)."""
-    return kwargs.get("use_density_reward") is False
+    return all(key in kwargs and kwargs[key] == value for key, value in BC_ALONE.items())
 
 
 def lr_grid() -> List[Cell]:
@@ -272,11 +272,17 @@ def lambda_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
 
     results_dir = Path(results_dir)
     rows = [r for r in rows if r.get("cell_id") and r.get("experiment", LAMBDA) == LAMBDA]
-    controls = [r for r in rows if is_control(json.loads(r.get("overrides") or "{}"))]
-    points = swept_points([r for r in rows if r not in controls], _read(results_dir, BUDGET), "lambda_gate",
-                          methods=("slil",))
-    control_points = swept_points([_without_control_key(r) for r in controls], [], "lambda_gate",
-                                  methods=("slil",))
+    swept_rows, control_rows = [], []  # one pass: the controls' rows lose the control's key
+    for row in rows:
+        kwargs = json.loads(row.get("overrides") or "{}")
+        if is_control(kwargs):
+            rest = {k: v for k, v in kwargs.items() if k not in BC_ALONE}
+            control_rows.append({**row, "overrides": json.dumps(rest, sort_keys=True)})
+        else:
+            swept_rows.append(row)
+    points = swept_points(swept_rows, _read(results_dir, BUDGET), "lambda_gate", methods=("slil",))
+    # with the control's key out, a control's setting is named as the sweep's cells' are
+    control_points = swept_points(control_rows, [], "lambda_gate", methods=("slil",))
     newest = _newest_setting(points)
     lines = [f"![SLIL with several lambda]({LAMBDA}.png)", ""] if points else []
     lines += [f"SLIL on {TASK}, {N_DEMONSTRATIONS} demonstrations, {SWEEP_TIMESTEPS:,} env steps, "
@@ -313,13 +319,6 @@ def lambda_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
                 panel_title=lambda task, n: f"SLIL, {task}, {n} demonstrations, by λ")
     write_section(LAMBDA, "Stability: SLIL's λ (Fig. 11; issue 30)", lines + _settings_lines(rows, LAMBDA),
                   path=results_dir / "RESULTS.md")
-
-
-def _without_control_key(row: Dict[str, str]) -> Dict[str, str]:
-    """A control cell's row with ``use_density_reward`` out of its overrides, so that its setting is named as
-    the sweep's cells' are."""
-    kwargs = {k: v for k, v in json.loads(row.get("overrides") or "{}").items() if k != "use_density_reward"}
-    return {**row, "overrides": json.dumps(kwargs, sort_keys=True)}
 
 
 def _newest_setting(points: Dict[tuple, Dict[str, Any]]) -> Dict[str, tuple]:
