@@ -103,7 +103,8 @@ def _select(cells, texts, experiment=None):
 
 def _apply(cells, overrides):
     """Overrides on every cell: ``timesteps`` and ``n_demonstrations`` replace those fields, others join the
-    learner kwargs (and so the cell id)."""
+    learner kwargs (and so the cell id). A cell with ``timesteps`` 0 (BC, an expert's statistics: no env-step
+    budget) keeps it: a new budget would not change what it runs, only its id, so it would run again."""
     from runner.cells import Cell
 
     out = []
@@ -111,6 +112,8 @@ def _apply(cells, overrides):
         fields = {"timesteps": cell.timesteps, "n_demonstrations": cell.n_demonstrations}
         extra = dict(cell.overrides)
         for key, value in overrides:
+            if key == "timesteps" and not cell.timesteps:
+                continue
             if key in fields:
                 fields[key] = value
             else:

@@ -199,3 +199,16 @@ def test_bad_flag_values_are_one_line_naming_the_flag(tmp_path, args, expected, 
 def test_whole_number_flag_values_are_taken():
     assert sweep.main(["faults_steps", "--set", "timesteps=1e3", "--set", "n_demonstrations=all",
                        "--dry-run", "--results-dir", "/nonexistent"]) == 0
+
+
+def test_a_new_budget_leaves_cells_without_one_as_they_are():
+    # BC and the expert's statistics run no env steps (timesteps 0): a --set timesteps that gave them a budget
+    # would change only their ids, so they would run again beside their finished rows
+    grid = experiments.get("mode_coverage").grid()
+    applied = sweep._apply(grid, [("timesteps", 300_000)])
+    for before, after in zip(grid, applied, strict=True):
+        if before.timesteps == 0:
+            assert after.id == before.id
+        else:
+            assert after.timesteps == 300_000 and after.id != before.id
+    assert {c.method for c, a in zip(grid, applied, strict=True) if c.id == a.id} >= {"bc", "expert"}
