@@ -32,16 +32,17 @@ def test_grids_default_to_slil_yml_and_leave_out_the_values_the_long_cells_have(
     swept = [c for c in lambdas if not stability.is_control(c.kwargs)]
     assert sorted({dict(c.overrides)["lambda_gate"] for c in swept}) == [1, 3, 5]  # slil.yml's λ is 2
     assert len(swept) == 9 and {c.timesteps for c in lambdas} == {500_000}
-    # the controls: the density reward off at λ 1, 2 (the setting's own: no long cell has it) and 5, after the
-    # sweep's cells, one seed of each λ before the next seed
+    # the controls after the sweep's cells, one seed of each λ before the next seed: the density reward off at
+    # λ 1, 2 (the setting's own: no long cell has it) and 5; then one BC step a closed iteration at λ 2 and 5
     controls = lambdas[len(swept):]
     assert [(c.seed, c.kwargs) for c in controls] == [
-        (s, {"lambda_gate": v, "use_density_reward": False}) for s in (0, 1, 2) for v in (1, 2, 5)]
+        (s, {"lambda_gate": v, "use_density_reward": False}) for s in (0, 1, 2) for v in (1, 2, 5)] + [
+        (s, {"lambda_gate": v, "bc_steps": 1}) for s in (0, 1, 2) for v in (2, 5)]
     rates = stability.lr_grid()
     for method in ("slil", "gail"):  # slil.yml's 3e-4 is the long cells'
         assert sorted(dict(c.overrides)["learning_rate"] for c in rates if c.method == method) == \
             sorted([3e-5, 1e-4, 1e-3, 3e-3] * 3)
-    assert len({c.id for c in budget + lambdas + rates}) == 6 + 18 + 24
+    assert len({c.id for c in budget + lambdas + rates}) == 6 + 24 + 24
 
 
 def test_grids_run_on_the_tuned_entry_where_there_is_one(tuned):
@@ -50,7 +51,7 @@ def test_grids_run_on_the_tuned_entry_where_there_is_one(tuned):
     lambdas = stability.lambda_grid()
     swept = [c for c in lambdas if not stability.is_control(c.kwargs)]
     assert sorted({c.kwargs["lambda_gate"] for c in swept}) == [1, 2, 5]  # the entry's λ is 3
-    assert all({k: v for k, v in c.kwargs.items() if k not in ("lambda_gate", "use_density_reward")}
+    assert all({k: v for k, v in c.kwargs.items() if k not in ("lambda_gate", "use_density_reward", "bc_steps")}
                == {"learning_rate": 1e-4, "n_steps": 256} for c in lambdas)
     rates = {(c.method, c.kwargs["learning_rate"]) for c in stability.lr_grid()}
     assert ("slil", 1e-4) not in rates and ("slil", 3e-4) in rates
@@ -58,7 +59,8 @@ def test_grids_run_on_the_tuned_entry_where_there_is_one(tuned):
     assert {stability.lr_variant(c) for c in stability.lr_grid() if c.method == "gail"} == {
         "gail_lr3e-05", "gail_lr0.0001", "gail_lr0.001", "gail_lr0.003"}
     assert {stability.lambda_variant(c) for c in lambdas} == {
-        "lambda1", "lambda2", "lambda5", "lambda1_bc_alone", "lambda2_bc_alone", "lambda5_bc_alone"}
+        "lambda1", "lambda2", "lambda5", "lambda1_bc_alone", "lambda2_bc_alone", "lambda5_bc_alone",
+        "lambda2_bc_step1", "lambda5_bc_step1"}
 
 
 def test_setting_reads_the_named_entry_and_falls_back_to_slil_yml(monkeypatch, tmp_path):
@@ -79,7 +81,7 @@ def test_setting_reads_the_named_entry_and_falls_back_to_slil_yml(monkeypatch, t
 
 def test_dry_run_lists_each_grid(capsys, monkeypatch):
     monkeypatch.setattr(stability, "setting", lambda method: ("slil.yml", {}))
-    for name, count in ((stability.BUDGET, 6), (stability.LAMBDA, 18), (stability.LR, 24)):
+    for name, count in ((stability.BUDGET, 6), (stability.LAMBDA, 24), (stability.LR, 24)):
         assert sweep.main([name, "--dry-run"]) == 0
         out = capsys.readouterr().out
         assert f"{count} cells: " in out
@@ -149,7 +151,9 @@ def test_lambda_report_takes_the_settings_own_lambda_from_the_long_cells_cut_at_
            + _rows(stability.LAMBDA, "slil", 1, [0.2] * 10, {"lambda_gate": 1})
            + _rows(stability.LAMBDA, "slil", 0, [0.9] * 5, {"lambda_gate": 5})  # cut short: still running
            # the control at λ 1 (density reward off): its own row, under the same setting's name
-           + _rows(stability.LAMBDA, "slil", 0, [0.8] * 10, {"lambda_gate": 1, "use_density_reward": False}))
+           + _rows(stability.LAMBDA, "slil", 0, [0.8] * 10, {"lambda_gate": 1, "use_density_reward": False})
+           # the BC-matched control at λ 2: its own row after the BC-alone one's
+           + _rows(stability.LAMBDA, "slil", 1, [0.4] * 10, {"lambda_gate": 2, "bc_steps": 1}))
     # a 2M cell at slil.yml's λ 2: 0.6 to 500k, 1.0 after it (which the 500k point must not see)
     long = _rows(stability.BUDGET, "slil", 0, [0.6] * 10 + [1.0] * 30)
     write_rows(tmp_path / f"{stability.LAMBDA}.csv", lam)
@@ -158,9 +162,13 @@ def test_lambda_report_takes_the_settings_own_lambda_from_the_long_cells_cut_at_
     text = (tmp_path / "RESULTS.md").read_text()
     table = [line for line in text.splitlines() if line.startswith("| 1 |") or line.startswith("| 2 |")
              or line.startswith("| 5 |")]
-    assert table == ["| 1 | on | slil.yml | `p` | 0, 1 | 0.35 ± 0.15 | never (0/2) | 0.000 ± 0.000 |",
-                     "| 1 | off | slil.yml | `p` | 0 | 0.80 | 50k | 0.000 |",
-                     "| 2 | on | slil.yml | `p` | 0 | 0.60 | never (0/1) | 0.000 |"]
+    # BC a rollout from slil.yml's entry (10 epochs × 512 steps, batch 64, BC batch 256): 80 steps of 64 pairs in
+    # the open iteration, 20 of 256 in each closed one by default, 1 with bc_steps=1
+    assert table == [
+        "| 1 | SLIL | 80 (5,120) | slil.yml | `p` | 0, 1 | 0.35 ± 0.15 | never (0/2) | 0.000 ± 0.000 |",
+        "| 1 | BC alone | 80 (5,120) | slil.yml | `p` | 0 | 0.80 | 50k | 0.000 |",
+        "| 2 | SLIL | 100 (10,240) | slil.yml | `p` | 0 | 0.60 | never (0/1) | 0.000 |",
+        "| 2 | 1 BC step a closed iteration | 81 (5,376) | slil.yml | `p` | 1 | 0.40 | never (0/1) | 0.000 |"]
     assert (tmp_path / f"{stability.LAMBDA}.png").is_file()
 
 

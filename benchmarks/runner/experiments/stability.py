@@ -7,7 +7,9 @@
   (``use_density_reward=False``, SLIL's own ``bc_only`` ablation at that λ): λ also sets how much BC training an
   env step buys (an iteration whose gate is closed trains BC alone, ``n_epochs × n_steps / bc_batch_size``
   gradient steps, and collects no rollout), so at a fixed env-step budget a larger λ is also more BC; the
-  control at the same λ tells that apart from what the density term does.
+  control at the same λ tells that apart from what the density term does.  A second control keeps the density
+  reward and cuts a closed iteration's BC to one gradient step (``bc_steps=1``): λ = 2 and 5 then train about as
+  much BC per rollout as λ = 1, so what is left of their lead over λ = 1 is the gate's own (:data:`CONTROLS`).
 - ``stability_lr`` (Fig. 12): SLIL and GAIL with the policy's (PPO's) learning rate at {3e-5, 1e-4, 3e-4, 1e-3,
   3e-3}, seeds 0-2, 500k env steps: final scaled return against learning rate.  GAIL's discriminator keeps its
   setting's learning rate (``disc_lr``): the paper varies the policy's.
@@ -58,9 +60,13 @@ TASK, N_DEMONSTRATIONS, SEEDS = "Walker2d-v4", 18, (0, 1, 2)
 ENTRY = "Walker2d-v4-tuned"
 METHODS = ("slil", "gail")
 LAMBDAS = (1, 2, 3, 5)
-#: the λ values that get a control cell with the density reward off (the BC term alone at that λ)
-LAMBDA_CONTROLS = (1, 2, 5)
-BC_ALONE = {"use_density_reward": False}
+#: the controls beside the λ sweep: (suffix of its variant name, its name in the report and plot, its overrides,
+#: the λ values it runs at).  "BC alone": the density reward off, the BC term alone at that λ.  "1 BC step a
+#: closed iteration": the density reward on, a closed iteration's BC cut from n_epochs × n_steps / bc_batch_size
+#: steps (80 with the tuned entry) to one, so a rollout carries about λ = 1's BC (:func:`bc_per_rollout`)
+CONTROLS = (("bc_alone", "BC alone", {"use_density_reward": False}, (1, 2, 5)),
+            ("bc_step1", "1 BC step a closed iteration", {"bc_steps": 1}, (2, 5)))
+BC_ALONE = CONTROLS[0][2]
 LEARNING_RATES = (3e-5, 1e-4, 3e-4, 1e-3, 3e-3)
 SWEEP_TIMESTEPS, LONG_TIMESTEPS = 500_000, 2_000_000
 #: the paper's threshold for "reached": env steps to the first evaluation at or above it
@@ -130,14 +136,33 @@ def lambda_grid() -> List[Cell]:
              for seed in SEEDS for value in LAMBDAS if value != own]
     # the controls after the sweep (its cells were run first); the setting's own λ has one too, as no long
     # cell trains without the density reward
-    controls = [_cell(LAMBDA, "slil", seed, SWEEP_TIMESTEPS, {**base, "lambda_gate": value, **BC_ALONE})
-                for seed in SEEDS for value in LAMBDA_CONTROLS]
+    controls = [_cell(LAMBDA, "slil", seed, SWEEP_TIMESTEPS, {**base, "lambda_gate": value, **keys})
+                for _, _, keys, values in CONTROLS for seed in SEEDS for value in values]
     return swept + controls
 
 
+def control_of(kwargs: Dict[str, Any]) -> Optional[tuple]:
+    """The :data:`CONTROLS` row a cell's overrides are a control of, or None (a cell of the sweep)."""
+    return next((control for control in CONTROLS
+                 if all(key in kwargs and kwargs[key] == value for key, value in control[2].items())), None)
+
+
 def is_control(kwargs: Dict[str, Any]) -> bool:
-    """Whether a cell's overrides are a λ control (the density reward off)."""
-    return all(key in kwargs and kwargs[key] == value for key, value in BC_ALONE.items())
+    """Whether a cell's overrides are a λ control."""
+    return control_of(kwargs) is not None
+
+
+def bc_per_rollout(kwargs: Dict[str, Any]) -> Tuple[int, int]:
+    """(BC gradient steps, expert pairs) a cell with ``kwargs`` trains per env rollout: an open iteration's PPO
+    minibatches each carry ``batch_size`` expert pairs (n_epochs × n_steps / batch_size of them), each of the
+    λ − 1 closed iterations ``bc_steps`` steps of ``bc_batch_size`` (by default as many pairs as PPO's epochs
+    draw); SLIL's own rule (``SLIL._n_ppo_minibatches``, ``SLIL._train_bc``), with one env."""
+    get = lambda key: int(effective(kwargs, key))  # noqa: E731
+    gate, epochs, steps, batch, bc_batch = (get(k) for k in ("lambda_gate", "n_epochs", "n_steps", "batch_size",
+                                                              "bc_batch_size"))
+    open_steps = epochs * -(-steps // batch)
+    closed = kwargs.get("bc_steps") or max(1, -(-epochs * steps // bc_batch))
+    return open_steps + (gate - 1) * closed, open_steps * batch + (gate - 1) * closed * bc_batch
 
 
 def lr_grid() -> List[Cell]:
@@ -152,7 +177,8 @@ def lr_grid() -> List[Cell]:
 
 
 def lambda_variant(cell: Cell) -> str:
-    control = "_bc_alone" if is_control(cell.kwargs) else ""
+    control = control_of(cell.kwargs)
+    control = f"_{control[0]}" if control else ""
     return f"lambda{effective(cell.kwargs, 'lambda_gate')}{control}"
 
 
@@ -272,50 +298,61 @@ def lambda_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
 
     results_dir = Path(results_dir)
     rows = [r for r in rows if r.get("cell_id") and r.get("experiment", LAMBDA) == LAMBDA]
-    swept_rows, control_rows = [], []  # one pass: the controls' rows lose the control's key
-    for row in rows:
+    swept_rows: List[Dict[str, str]] = []
+    control_rows: Dict[str, List[Dict[str, str]]] = {control[1]: [] for control in CONTROLS}
+    for row in rows:  # one pass: a control's rows lose its keys, so its setting is named as the sweep's are
         kwargs = json.loads(row.get("overrides") or "{}")
-        if is_control(kwargs):
-            rest = {k: v for k, v in kwargs.items() if k not in BC_ALONE}
-            control_rows.append({**row, "overrides": json.dumps(rest, sort_keys=True)})
+        control = control_of(kwargs)
+        if control:
+            rest = {k: v for k, v in kwargs.items() if k not in control[2]}
+            control_rows[control[1]].append({**row, "overrides": json.dumps(rest, sort_keys=True)})
         else:
             swept_rows.append(row)
-    points = swept_points(swept_rows, _read(results_dir, BUDGET), "lambda_gate", methods=("slil",))
-    # with the control's key out, a control's setting is named as the sweep's cells' are
-    control_points = swept_points(control_rows, [], "lambda_gate", methods=("slil",))
-    newest = _newest_setting(points)
-    lines = [f"![SLIL with several lambda]({LAMBDA}.png)", ""] if points else []
+    # (learner's name, its point set, the keys it adds to the setting): the sweep's first, then each control's
+    groups = [("SLIL", swept_points(swept_rows, _read(results_dir, BUDGET), "lambda_gate", methods=("slil",)), {})]
+    groups += [(name, swept_points(control_rows[name], [], "lambda_gate", methods=("slil",)), keys)
+               for _, name, keys, _ in CONTROLS]
+    newest = _newest_setting(groups[0][1])
+    lines = [f"![SLIL with several lambda]({LAMBDA}.png)", ""] if groups[0][1] else []
     lines += [f"SLIL on {TASK}, {N_DEMONSTRATIONS} demonstrations, {SWEEP_TIMESTEPS:,} env steps, "
               f"density-reward gate λ (`lambda_gate`). Final: per seed the mean of its last {TAIL} evaluations "
               f"({N_EVAL} episodes each, env seeds no training used, true reward, deterministic policy), mean ± "
               f"std over seeds. Reached {REACHED}: env steps of the first evaluation at or above it, mean over "
               f"the seeds that did. Fluctuation: std of a seed's last {FLUCTUATION_TAIL} evaluations, mean ± std "
               "over seeds. The setting's own λ comes from the `stability_budget` cells, cut at "
-              f"{SWEEP_TIMESTEPS:,} env steps. Density reward off: the control at that λ, the same setting with "
-              "`use_density_reward=False` (the BC term alone: a larger λ is also more BC gradient steps per env "
-              "step; dashed in the plot).", "",
-              "| λ | density reward | setting | package | seeds | final scaled return | reached 0.8 at | "
-              "fluctuation |",
-              "|---:|---|---|---|---|---:|---:|---:|"]
-    both = [(key, entry, "on") for key, entry in points.items()]
-    both += [(key, entry, "off") for key, entry in control_points.items()]
-    for (_, value, name, package), entry, density in sorted(both, key=lambda k: (k[0][1], k[2] == "off",
-                                                                                   k[0][2:])):
+              f"{SWEEP_TIMESTEPS:,} env steps. An iteration whose gate is closed trains BC alone and collects no "
+              "rollout, so λ also sets how much BC a rollout carries (its BC gradient steps and expert pairs, "
+              "from the setting). Controls (dashed in the plot, in their λ's colour): BC alone, the same setting "
+              "with `use_density_reward=False`; 1 BC step a closed iteration, the same setting with `bc_steps=1`, "
+              "the density reward kept and a rollout's BC brought down to about λ = 1's.", "",
+              "| λ | learner | BC steps (expert pairs) a rollout | setting | package | seeds | final scaled "
+              "return | reached 0.8 at | fluctuation |",
+              "|---:|---|---:|---|---|---|---:|---:|---:|"]
+    table = [(key, entry, rank, name, keys) for rank, (name, points, keys) in enumerate(groups)
+             for key, entry in points.items()]
+    for (_, value, setting_, package), entry, _, name, keys in sorted(table, key=lambda t: (t[0][1], t[2],
+                                                                                          t[0][2:])):
         seeds = entry["seeds"]
-        lines.append(f"| {value:g} | {density} | {name} | `{package}` | "
+        trained = json.loads(next(iter(entry["curves"].values()))[0].get("overrides") or "{}")
+        steps, pairs = bc_per_rollout({**trained, **keys, "lambda_gate": value})
+        lines.append(f"| {value:g} | {name} | {steps} ({pairs:,}) | {setting_} | `{package}` | "
                      f"{', '.join(str(s['seed']) for s in sorted(seeds, key=lambda s: s['seed']))} | "
                      f"{mean_std(s['final'] for s in seeds)} | {_reached_text(seeds)} | "
                      f"{mean_std((s['fluctuation'] for s in seeds), digits=3)} |")
-    if not both:
-        lines.append("| — | | not run yet | | | | | |")
-    drawn = {key: entry for key, entry in points.items() if key[2:] == newest.get(key[0])}
-    drawn_controls = {key: entry for key, entry in control_points.items() if key[2:] == newest.get(key[0])}
-    labels = sorted({f"λ={key[1]:g}" for key in drawn}, key=lambda s: float(s[2:]))
-    control_labels = {f"λ={key[1]:g}, BC alone": f"λ={key[1]:g}" for key in sorted(drawn_controls,
-                                                                                  key=lambda k: k[1])}
-    plot_curves(_as_curve_rows(drawn, lambda key: f"λ={key[1]:g}")
-                + _as_curve_rows(drawn_controls, lambda key: f"λ={key[1]:g}, BC alone"),
-                results_dir / f"{LAMBDA}.png", [TASK], labels, dashed=control_labels,
+    if not table:
+        lines.append("| — | | | not run yet | | | | | |")
+    label = lambda name, key: f"λ={key[1]:g}" if name == "SLIL" else f"λ={key[1]:g}, {name}"  # noqa: E731
+    curve_rows, labels, dashed = [], set(), {}
+    for name, points, _ in groups:
+        drawn = {key: entry for key, entry in points.items() if key[2:] == newest.get(key[0])}
+        curve_rows += _as_curve_rows(drawn, lambda key, name=name: label(name, key))
+        for key in drawn:
+            if name == "SLIL":
+                labels.add(label(name, key))
+            else:
+                dashed[label(name, key)] = label("SLIL", key)
+    plot_curves(curve_rows, results_dir / f"{LAMBDA}.png", [TASK], sorted(labels, key=lambda s: float(s[2:])),
+                dashed=dict(sorted(dashed.items(), key=lambda item: (float(item[1][2:]), item[0]))),
                 panel_title=lambda task, n: f"SLIL, {task}, {n} demonstrations, by λ")
     write_section(LAMBDA, "Stability: SLIL's λ (Fig. 11; issue 30)", lines + _settings_lines(rows, LAMBDA),
                   path=results_dir / "RESULTS.md")
