@@ -1,0 +1,49 @@
+"""benchmarks/gail_discriminator.py: the discriminator's accuracies and the GAIL reward read back from a GAIL
+cell's TensorBoard log at fixed env steps (issue 30)."""
+
+import pytest
+
+import gail_discriminator as gd  # benchmarks/ (pytest's pythonpath has it)
+from runner import experiments
+from runner.dispatch import cell_workdir
+
+
+def _write_events(folder, points):
+    """A TensorBoard event file in ``folder`` with ``points``: {tag: [(step, value), ...]}."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(folder))
+    for tag, values in points.items():
+        for step, value in values:
+            writer.add_scalar(tag, value, step)
+    writer.close()
+
+
+def test_checkpoints_take_each_tags_value_logged_nearest_and_the_reward_a_step():
+    series = {gd.TAGS["disc_acc_expert"]: {90: 0.5, 210: 1.0, 390: 0.9},
+              gd.TAGS["disc_acc_gen"]: {100: 0.1, 310: 0.2},
+              gd.TAGS["gail_return"]: {100: 50.0, 300: 8.0},
+              gd.TAGS["episode_length"]: {100: 100.0, 300: 1000.0}}
+    rows = gd.at_checkpoints(series, 200)
+    assert [r["env_steps"] for r in rows] == [200, 400]
+    assert rows[0]["disc_acc_expert"] == 1.0 and rows[1]["disc_acc_expert"] == 0.9
+    assert rows[0]["disc_acc_gen"] == 0.1 and rows[1]["disc_acc_gen"] == 0.2
+    assert rows[1]["gail_reward_per_step"] == pytest.approx(8.0 / 1000)
+    assert rows[0]["true_return"] == ""  # a tag never logged stays empty
+    assert gd.at_checkpoints({tag: {} for tag in gd.TAGS.values()}, 200) == []
+
+
+def test_a_resumed_cells_event_files_are_read_as_one_log_and_reported(tmp_path, monkeypatch):
+    cell = next(c for c in experiments.get("gail_goal").grid() if c.method == "gail")
+    tb = cell_workdir(tmp_path, cell, "p") / "tb" / "gail"
+    # a cell reopened after each chunk writes one file a chunk
+    _write_events(tb / "a", {gd.TAGS["disc_acc_gen"]: [(100, 0.25)], gd.TAGS["gail_return"]: [(100, 30.0)],
+                             gd.TAGS["episode_length"]: [(100, 60.0)]})
+    _write_events(tb / "b", {gd.TAGS["disc_acc_gen"]: [(300, 0.75)]})
+    series = gd.read_scalars(tb.parent)
+    assert series[gd.TAGS["disc_acc_gen"]] == {100: 0.25, 300: 0.75}
+    found = gd.rows(["gail_goal"], 200, "p", tmp_path)
+    assert [(r["seed"], r["env_steps"], r["disc_acc_gen"]) for r in found] == [(cell.seed, 200, 0.25),
+                                                                             (cell.seed, 400, 0.75)]
+    assert found[0]["variant"] == experiments.get("gail_goal").variant(cell)
+    assert found[0]["gail_reward_per_step"] == pytest.approx(0.5)
