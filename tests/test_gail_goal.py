@@ -121,9 +121,7 @@ def test_report_lines_up_the_variants_and_the_reference_cells(monkeypatch, tmp_p
         rows += _curve(gail_goal.NAME, "gail", seed, [0.5] * 20, gail_goal.overrides_of("no-termination"))
         rows += _curve(gail_goal.NAME, "gail", seed, [0.8] * 20, gail_goal.overrides_of("zoo-learner"))
         budget += _curve("stability_budget", "gail", seed, [0.15] * 40, {"learning_rate": 1e-5})
-        # the ceiling's seeds ran at two package versions that learner_ceiling reports as one
-        ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.66] * 20,
-                          package="e28983b" if seed < 2 else "bfb95fc")
+        ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.66] * 20, package="bfb95fc")
         ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.3] * 20, task="Hopper-v4")
     # a 1M cell of the base's overrides is another cell, not more evaluations of the 2M one
     rows += _curve(gail_goal.NAME, "gail", 0, [0.9] * 20)
@@ -156,9 +154,9 @@ def test_report_lines_up_the_variants_and_the_reference_cells(monkeypatch, tmp_p
         "not met |",
         "| stability_budget, GAIL on slil.yml (`p`) | nothing (the base's setting) | 0 | 0.12 | 0.12 | 0.12 | "
         "0.12 | — |"]
-    # Walker2d's ceiling only (the Hopper rows are another task), the two versions of one learner as one row
+    # Walker2d's ceiling only (the Hopper rows are another task), each package version its own row
     assert [line for line in table if "learner_ceiling" in line] == [
-        "| learner_ceiling, PPO zoo_tuned (`e28983b = bfb95fc`) | no imitation: PPO on the true reward | "
+        "| learner_ceiling, PPO zoo_tuned (`bfb95fc`) | no imitation: PPO on the true reward | "
         "0, 1, 2 | 0.66 ± 0.00 | 0.66 ± 0.00 | — | 0.66 ± 0.00 | — |",
         "| learner_ceiling, PPO zoo_tuned (`newer`) | no imitation: PPO on the true reward | 0 | 0.40 | 0.40 | — "
         "| 0.40 | — |"]

@@ -197,30 +197,3 @@ def test_report_and_the_ceiling_lines_the_comparison_plot_draws(tmp_path):
     assert drawn["levels"] == levels
     comparison.report([comparison_row], tmp_path)  # the real plot, its lines included, draws without error
     assert (tmp_path / "comparison.png").is_file()
-
-
-def test_the_packages_reported_as_one_learner_differ_in_nothing_a_ceiling_cell_reads():
-    """Seeds 0 and 1 ran at two package versions (seed 2's rows are keyed as seed 1's); the report treats them as
-    one only while git says their trees differ by a comment's line wrap."""
-    import subprocess
-    from pathlib import Path
-
-    root = Path(learner_ceiling.__file__).resolve().parents[3]
-    first, *others = learner_ceiling.SAME_LEARNER
-    for other in others:
-        diff = subprocess.run(["git", "diff", "--numstat", first, other], cwd=root, capture_output=True, text=True)
-        if diff.returncode != 0:
-            pytest.skip(f"git objects {first}/{other} not in this clone: {diff.stderr.strip()}")
-        changed = {line.split("\t")[2]: line.split("\t")[:2] for line in diff.stdout.splitlines()}
-        assert set(changed) <= {"tasks/__init__.py"}
-        if "tasks/__init__.py" in changed:  # the comment's rewrap: as many lines in as out
-            command = ["git", "diff", "--word-diff=porcelain", first, other, "--", "tasks/__init__.py"]
-            words = subprocess.run(command, cwd=root, capture_output=True, text=True, check=True).stdout
-            removed = " ".join(line[1:] for line in words.splitlines() if line.startswith("-") and
-                               not line.startswith("---"))
-            added = " ".join(line[1:] for line in words.splitlines() if line.startswith("+") and
-                             not line.startswith("+++"))
-            assert removed.split() == added.split()
-    labels = {learner_ceiling.same_learner(p) for p in learner_ceiling.SAME_LEARNER}
-    assert labels == {"e28983b = bfb95fc"}
-    assert learner_ceiling.same_learner("other") == "other"

@@ -185,3 +185,25 @@ def test_declared_versions_point_at_others():
     for version, (earlier, why) in provenance.SAME_AS.items():
         assert earlier != version and why.strip()
         assert provenance.declared_version(version) != version
+
+
+def test_e28983b_is_declared_bfb95fc_only_while_git_says_they_differ_by_a_comments_line_wrap():
+    """The learner ceiling's seed 0 and Reacher4's mixture cells ran at e28983b; they count as done at bfb95fc
+    only because the two trees differ in nothing a cell reads."""
+    import subprocess
+
+    first, other = "e28983b", "bfb95fc"
+    assert provenance.SAME_AS[first][0] == other
+    root = Path(provenance.__file__).resolve().parents[2]
+    # the versions are git ids of sb3_slil/'s tree, so the paths are the package's own
+    diff = subprocess.run(["git", "diff", "--numstat", first, other], cwd=root, capture_output=True, text=True)
+    if diff.returncode != 0:
+        pytest.skip(f"git objects {first}/{other} not in this clone: {diff.stderr.strip()}")
+    changed = {line.split("\t")[2] for line in diff.stdout.splitlines()}
+    assert changed <= {"tasks/__init__.py"}
+    if changed:  # the comment's rewrap: the same words out as in
+        command = ["git", "diff", "--word-diff=porcelain", first, other, "--", "tasks/__init__.py"]
+        words = subprocess.run(command, cwd=root, capture_output=True, text=True, check=True).stdout.splitlines()
+        removed = " ".join(line[1:] for line in words if line.startswith("-") and not line.startswith("---"))
+        added = " ".join(line[1:] for line in words if line.startswith("+") and not line.startswith("+++"))
+        assert removed.split() == added.split()

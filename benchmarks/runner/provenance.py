@@ -116,6 +116,9 @@ SAME_AS: Dict[str, Tuple[str, str]] = {
     "96438e1": ("bfb95fc", "GAILLearner.save/load keep the return statistics (ret_rms) as well as the "
                            "observations'; the runner already restored both from each checkpoint's "
                            "vecnormalize.npz after loading a GAIL zip, so no cell trains differently"),
+    "e28983b": ("bfb95fc", "bfb95fc rewraps a comment's lines in tasks/__init__.py and changes nothing else "
+                           "(tests/test_provenance.py checks the diff); the learner ceiling's seed 0 and the "
+                           "Reacher4 mixture cells ran at e28983b"),
 }
 
 

@@ -161,7 +161,7 @@ def _study_winner_label(name: str) -> str:
 
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     from runner.experiments import get
-    from runner.experiments.learner_ceiling import ceiling_levels, same_learner
+    from runner.experiments.learner_ceiling import ceiling_levels
     from runner.experiments.stability import BUDGET, GAIL_GOAL, GAIL_GOAL_STEPS, _read, setting_name
     from runner.reporting import cost_lines, plot_curves, write_section
     from runner.repository_state import progress_lines
@@ -201,7 +201,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     ceiling: Dict[tuple, List[tuple]] = {}
     for (_, package), curve in _curves(_read(results_dir, "learner_ceiling")).items():
         if curve[0]["task"] == TASK:
-            ceiling.setdefault((curve[0]["method"], same_learner(package)), []).append((curve[0]["seed"], curve))
+            ceiling.setdefault((curve[0]["method"], package), []).append((curve[0]["seed"], curve))
     for (method, package), members in sorted(ceiling.items()):
         lines.append(_line(f"learner_ceiling, PPO {method} (`{package}`)", "no imitation: PPO on the true reward",
                            members, GAIL_GOAL_STEPS, is_gail=False))

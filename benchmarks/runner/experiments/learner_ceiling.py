@@ -127,25 +127,11 @@ def summary(settings_json: str) -> str:
             f"{settings.get('clip_range', 0.2)}, reward {reward}")
 
 
-#: package versions whose ``sb3_slil/`` trees differ in nothing a ceiling cell reads, reported as one (the
-#: cells are keyed by package, so the seeds ran at two): ``git diff e28983b bfb95fc`` is a comment's line wrap
-#: in ``tasks/__init__.py``.  (Seed 2 ran at 10a5267, bfb95fc plus gail.yml's named entry, which the package
-#: version now leaves out: its rows were renamed bfb95fc by ``sweep.py --rekey-packages``.)
-#: ``tests/test_learner_ceiling.py`` checks the diff is still only this.
-SAME_LEARNER = ("e28983b", "bfb95fc")
-
-
-def same_learner(package: str) -> str:
-    """The package label a row is reported under: the :data:`SAME_LEARNER` versions share one."""
-    return " = ".join(SAME_LEARNER) if package in SAME_LEARNER else package
-
-
 def _newest_groups(rows: List[Dict[str, str]]):
     """tail_means' groups, and the package version each (task, learner) is drawn at (its newest)."""
     from runner.reporting import newest_packages, tail_means
 
-    rows = [{**r, "package": same_learner(r["package"])} for r in rows
-            if r.get("cell_id") and r.get("experiment", NAME) == NAME]
+    rows = [r for r in rows if r.get("cell_id") and r.get("experiment", NAME) == NAME]
     return rows, tail_means(rows, TAIL, min_gap=EVAL_EVERY // 2), newest_packages(rows)
 
 
