@@ -192,6 +192,26 @@ def test_a_control_curve_is_dashed_in_the_colour_of_the_cell_it_controls(monkeyp
     assert control.get_color() == partner.get_color() != other.get_color()
 
 
+def test_two_controls_of_one_cell_are_drawn_in_its_colour_in_two_styles(monkeypatch, tmp_path):
+    import matplotlib.figure
+
+    from runner import reporting
+
+    saved = []
+    real_savefig = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda fig, *args, **kwargs: (saved.append(fig), real_savefig(fig, *args, **kwargs)))
+    rows = []
+    for label, value in (("λ=2", 0.9), ("λ=2, BC alone", 0.7), ("λ=2, 1 BC step", 0.5)):
+        rows += [{**r, "method": label} for r in _rows(stability.LAMBDA, "slil", 0, [value] * 3)]
+    reporting.plot_curves(rows, tmp_path / "c.png", ["Walker2d-v4"], ["λ=2"],
+                          dashed={"λ=2, BC alone": "λ=2", "λ=2, 1 BC step": "λ=2"})
+    lines = {line.get_label(): line for line in saved[0].axes[0].get_lines()}
+    first, second = lines["λ=2, BC alone (1 seed)"], lines["λ=2, 1 BC step (1 seed)"]
+    assert first.get_color() == second.get_color() == lines["λ=2 (1 seed)"].get_color()
+    assert first.get_linestyle() == "--" and second.get_linestyle() == ":"
+
+
 def test_a_long_ceiling_label_widens_the_panel_instead_of_squeezing_its_curves(monkeypatch, tmp_path):
     import matplotlib.figure
 

@@ -195,6 +195,10 @@ def seed_curves(rows: List[Dict[str, str]], task: str, n_demonstrations: str, me
     return curves
 
 
+#: line styles of a curve's controls in :func:`plot_curves` (dashed, dotted, dash-dotted), in that order
+CONTROL_STYLES = ("--", ":", "-.")
+
+
 def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods, levels=None, panel_title=None,
                 dashed: Optional[Dict[str, str]] = None) -> None:
     """Learning curves (scaled return, mean over seeds with their min-max band), one panel per task and number
@@ -205,7 +209,8 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods, levels=N
         that task (the comparison's learner ceilings); a task without an entry gets none.
     :param panel_title: ``panel_title(task, n_demonstrations) -> str``; default "TASK, N demonstrations".
     :param dashed: ``{method: partner}``: more methods, drawn after ``methods`` as dashed curves in the colour of
-        their partner in ``methods`` (a control beside the cell it controls).
+        their partner in ``methods`` (a control beside the cell it controls); a partner's second control is
+        dotted, its third dash-dotted.
     """
     import matplotlib
 
@@ -235,7 +240,9 @@ def plot_curves(rows: List[Dict[str, str]], path: Path, tasks, methods, levels=N
             for position, method in enumerate([*methods, *(dashed or {})]):
                 partner = (dashed or {}).get(method)
                 color = list(methods).index(partner) if partner in methods else position
-                style = "--" if partner is not None else "-"
+                # a partner's n-th control: the n-th style, so two controls of one cell are told apart
+                nth = [m for m in (dashed or {}) if dashed[m] == partner].index(method) if partner else None
+                style = "-" if nth is None else CONTROL_STYLES[nth % len(CONTROL_STYLES)]
                 curves = seed_curves(rows, task, n_demos, method, newest.get((task, n_demos, method)))
                 if not curves:
                     continue
