@@ -66,3 +66,30 @@ Ant-v4:
 Humanoid-v4:
   <<: *pwil-defaults
   n_timesteps: !!float 2e6
+
+# >>> Walker2d-v4-tuned: written by `python benchmarks/tune.py write` (--force); rewrite it the same way, not by hand
+# Tuned 2026-12-24: the best of 12 complete and 8 pruned trials of study pwil_ppo-Walker2d-v4-n4
+# (sqlite:///benchmarks/results/studies/pwil_ppo-Walker2d-v4-n4.db), each 200,000 env steps on Walker2d-v4 with 4 demonstrations.
+# Trial 0: scaled return 0.193 on 10 deterministic episodes with the true reward,
+# env seeds 1500000-1500009, which no training used.
+# Over the task's slil.yml entry as it was then; the Walker2d-v4 entry above is unchanged.
+Walker2d-v4-tuned:
+  batch_size: 256
+  beta: 1.0
+  clip_range: 0.3
+  ent_coef: 0.07154617144464867
+  gae_lambda: 0.99
+  gamma: 0.99
+  learning_rate: 9.831602878186872e-05
+  max_grad_norm: 0.7
+  n_envs: 1
+  n_epochs: 10
+  n_steps: 256
+  n_timesteps: 1000000.0
+  normalize:
+    norm_obs: true
+    norm_reward: false
+  policy: MlpPolicy
+  policy_kwargs: 'dict(net_arch={''pi'': [64, 64], ''vf'': [64, 64]}, activation_fn=nn.ReLU, ortho_init=False, log_std_init=-3.7045553359771453)'
+  vf_coef: 0.8203787381910504
+# <<< Walker2d-v4-tuned
