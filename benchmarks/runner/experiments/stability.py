@@ -388,6 +388,7 @@ def lr_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
     import numpy as np
 
     from runner.reporting import mean_std, write_section
@@ -422,6 +423,9 @@ def lr_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
                     color=f"C{color}", marker="o", capsize=3,
                     label=f"{method} ({newest[method][0]}, package {newest[method][1]})")
     ax.set_xscale("log")
+    # the swept rates as the ticks: a log axis's own minor labels (3 × 10⁻⁵, 4 × 10⁻⁵ ...) ran into each other
+    ax.set_xticks(LEARNING_RATES, [f"{value:g}" for value in LEARNING_RATES])
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.axhline(1.0, color="gray", lw=0.8, ls="--")
     ax.axhline(0.0, color="gray", lw=0.8, ls=":")
     ax.set_xlabel("policy learning rate")
