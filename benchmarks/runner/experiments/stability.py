@@ -322,9 +322,9 @@ def lambda_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
               "over seeds. The setting's own λ comes from the `stability_budget` cells, cut at "
               f"{SWEEP_TIMESTEPS:,} env steps. An iteration whose gate is closed trains BC alone and collects no "
               "rollout, so λ also sets how much BC a rollout carries (its BC gradient steps and expert pairs, "
-              "from the setting). Controls (dashed in the plot, in their λ's colour): BC alone, the same setting "
-              "with `use_density_reward=False`; 1 BC step a closed iteration, the same setting with `bc_steps=1`, "
-              "the density reward kept and a rollout's BC brought down to about λ = 1's.", "",
+              "from the setting). Controls, in their λ's colour in the plot: BC alone (dashed), the same setting "
+              "with `use_density_reward=False`; 1 BC step a closed iteration (dotted), the same setting with "
+              "`bc_steps=1`, the density reward kept and a rollout's BC brought down to about λ = 1's.", "",
               "| λ | learner | BC steps (expert pairs) a rollout | setting | package | seeds | final scaled "
               "return | reached 0.8 at | fluctuation |",
               "|---:|---|---:|---|---|---|---:|---:|---:|"]
