@@ -153,7 +153,8 @@ def test_lambda_report_takes_the_settings_own_lambda_from_the_long_cells_cut_at_
            # the control at λ 1 (density reward off): its own row, under the same setting's name
            + _rows(stability.LAMBDA, "slil", 0, [0.8] * 10, {"lambda_gate": 1, "use_density_reward": False})
            # the BC-matched control at λ 2: its own row after the BC-alone one's
-           + _rows(stability.LAMBDA, "slil", 1, [0.4] * 10, {"lambda_gate": 2, "bc_steps": 1}))
+           + _rows(stability.LAMBDA, "slil", 1, [0.4] * 10, {"lambda_gate": 2, "bc_steps": 1})
+           + _rows(stability.LAMBDA, "slil", 1, [0.7] * 10, {"lambda_gate": 2, "use_density_reward": False}))
     # a 2M cell at slil.yml's λ 2: 0.6 to 500k, 1.0 after it (which the 500k point must not see)
     long = _rows(stability.BUDGET, "slil", 0, [0.6] * 10 + [1.0] * 30)
     write_rows(tmp_path / f"{stability.LAMBDA}.csv", lam)
@@ -168,8 +169,17 @@ def test_lambda_report_takes_the_settings_own_lambda_from_the_long_cells_cut_at_
         "| 1 | SLIL | 80 (5,120) | slil.yml | `p` | 0, 1 | 0.35 ± 0.15 | never (0/2) | 0.000 ± 0.000 |",
         "| 1 | BC alone | 80 (5,120) | slil.yml | `p` | 0 | 0.80 | 50k | 0.000 |",
         "| 2 | SLIL | 100 (10,240) | slil.yml | `p` | 0 | 0.60 | never (0/1) | 0.000 |",
+        "| 2 | BC alone | 100 (10,240) | slil.yml | `p` | 1 | 0.70 | never (0/1) | 0.000 |",
         "| 2 | 1 BC step a closed iteration | 81 (5,376) | slil.yml | `p` | 1 | 0.40 | never (0/1) | 0.000 |"]
     assert (tmp_path / f"{stability.LAMBDA}.png").is_file()
+    # the plot: each control beside its λ, BC alone first (dashed), then the BC-matched one (dotted)
+    from runner import reporting
+
+    drawn = {}
+    monkeypatch.setattr(reporting, "plot_curves", lambda *args, **kwargs: drawn.update(kwargs))
+    assert sweep.main([stability.LAMBDA, "--report-only", "--results-dir", str(tmp_path)]) == 0
+    assert list(drawn["dashed"].items()) == [("λ=1, BC alone", "λ=1"), ("λ=2, BC alone", "λ=2"),
+                                             ("λ=2, 1 BC step a closed iteration", "λ=2")]
 
 
 def test_a_control_curve_is_dashed_in_the_colour_of_the_cell_it_controls(monkeypatch, tmp_path):

@@ -346,13 +346,13 @@ def lambda_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     for name, points, _ in groups:
         drawn = {key: entry for key, entry in points.items() if key[2:] == newest.get(key[0])}
         curve_rows += _as_curve_rows(drawn, lambda key, name=name: label(name, key))
-        for key in drawn:
+        for key in sorted(drawn, key=lambda k: k[1]):  # a control's style is its rank in CONTROLS
             if name == "SLIL":
                 labels.add(label(name, key))
             else:
                 dashed[label(name, key)] = label("SLIL", key)
     plot_curves(curve_rows, results_dir / f"{LAMBDA}.png", [TASK], sorted(labels, key=lambda s: float(s[2:])),
-                dashed=dict(sorted(dashed.items(), key=lambda item: (float(item[1][2:]), item[0]))),
+                dashed=dashed,
                 panel_title=lambda task, n: f"SLIL, {task}, {n} demonstrations, by λ")
     write_section(LAMBDA, "Stability: SLIL's λ (Fig. 11; issue 30)", lines + _settings_lines(rows, LAMBDA),
                   path=results_dir / "RESULTS.md")
