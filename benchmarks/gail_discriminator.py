@@ -19,7 +19,6 @@ RESULTS.md section ``gail_discriminator``.
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 from typing import Dict, List
 
@@ -89,23 +88,27 @@ def _value(row: Dict, column: str, digits: int) -> str:
 def main(argv=None) -> int:
     from runner.dispatch import default_workroot
     from runner.provenance import code_version
-    from runner.reporting import RESULTS_DIR, write_section
+    from runner.reporting import RESULTS_DIR, write_rows, write_section
 
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="gail_discriminator.py", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--experiment", action="append", help=f"default: {', '.join(EXPERIMENTS)}")
     parser.add_argument("--every", type=int, default=200_000, help="env steps between the rows of a cell")
     args = parser.parse_args(argv)
     if args.every < 1:
         parser.error(f"--every {args.every}: need at least 1")
+    from runner import experiments
+
+    unknown = [name for name in args.experiment or () if name not in experiments.known()]
+    if unknown:
+        parser.error(f"--experiment {unknown[0]}: no such experiment; known: {', '.join(experiments.known())}")
     package = code_version()["package"]
     found = rows(args.experiment or EXPERIMENTS, args.every, package, default_workroot())
     if not found:
         print("gail_discriminator.py: no GAIL cell of these experiments has run here on this package version")
         return 1
-    with open(RESULTS_DIR / "gail_discriminator.csv", "w", newline="") as handle:
-        writer = csv.DictWriter(handle, COLUMNS)
-        writer.writeheader()
-        writer.writerows(found)
+    # atomically, in COLUMNS' order (a checkpoint without a GAIL reward has no reward a step)
+    write_rows(RESULTS_DIR / "gail_discriminator.csv", [{c: r.get(c, "") for c in COLUMNS} for r in found])
     lines = ["| experiment | variant | seed | env steps | D's accuracy, expert | D's accuracy, generator | GAIL "
              "reward a step | GAIL reward an episode | true return an episode | episode length |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]

@@ -47,3 +47,11 @@ def test_a_resumed_cells_event_files_are_read_as_one_log_and_reported(tmp_path, 
                                                                              (cell.seed, 400, 0.75)]
     assert found[0]["variant"] == experiments.get("gail_goal").variant(cell)
     assert found[0]["gail_reward_per_step"] == pytest.approx(0.5)
+
+
+def test_an_unknown_experiment_is_one_line_naming_it(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        gd.main(["--experiment", "nosuch"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("gail_discriminator.py: error: --experiment nosuch: no such experiment; known: ")
