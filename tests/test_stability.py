@@ -55,9 +55,16 @@ def test_grids_run_on_the_tuned_entry_where_there_is_one(tuned):
                == {"learning_rate": 1e-4, "n_steps": 256} for c in lambdas)
     rates = {(c.method, c.kwargs["learning_rate"]) for c in stability.lr_grid()}
     assert ("slil", 1e-4) not in rates and ("slil", 3e-4) in rates
-    assert ("gail", 3e-4) not in rates and ("gail", 1e-4) in rates
-    assert {stability.lr_variant(c) for c in stability.lr_grid() if c.method == "gail"} == {
-        "gail_lr3e-05", "gail_lr0.0001", "gail_lr0.001", "gail_lr0.003"}
+    # GAIL's learning-rate sweep runs on slil.yml (LR_SETTINGS: the tuned GAIL's discriminator never learns),
+    # every rate of it: no 2M cell runs that setting, so none is left out
+    gail = [c for c in stability.lr_grid() if c.method == "gail"]
+    assert all(c.kwargs == {"learning_rate": c.kwargs["learning_rate"]} for c in gail) and len(gail) == 15
+    assert {stability.lr_variant(c) for c in gail} == {
+        "gail_lr3e-05", "gail_lr0.0001", "gail_lr0.0003", "gail_lr0.001", "gail_lr0.003"}
+    # and it is estimated at slil.yml's GAIL rate, not the tuned entry's 8-sample minibatches'
+    assert stability.work(gail[0]) == pytest.approx(500_000 * stability.GAIL_SLIL_YML_SECONDS_PER_STEP)
+    tuned_gail = stability.budget_grid()[0]
+    assert stability.work(tuned_gail) == pytest.approx(2_000_000 * stability.SECONDS_PER_STEP["gail"])
     assert {stability.lambda_variant(c) for c in lambdas} == {
         "lambda1", "lambda2", "lambda5", "lambda1_bc_alone", "lambda2_bc_alone", "lambda5_bc_alone",
         "lambda2_bc_step1", "lambda5_bc_step1"}
@@ -266,6 +273,32 @@ def test_lr_report_and_budget_report(monkeypatch, tmp_path):
     assert "| | GAIL's goal (slil.yml) | | | | | met |" in text
     for name in (stability.LR, stability.BUDGET):
         assert (tmp_path / f"{name}.png").is_file()
+
+
+def test_lr_report_draws_gails_slil_yml_sweep_beside_its_tuned_point(tuned, monkeypatch, tmp_path):
+    import matplotlib.figure
+
+    saved = []
+    real_savefig = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda fig, *args, **kwargs: (saved.append(fig), real_savefig(fig, *args, **kwargs)))
+    lr = sum((_rows(stability.LR, "gail", 0, [value] * 10, {"learning_rate": rate})
+              for rate, value in ((1e-4, 0.2), (1e-3, 0.1))), [])
+    # the tuned GAIL's 2M cell: its own rate (3e-4 in TUNED) is a point of the sweep's table, drawn apart
+    long = _rows(stability.BUDGET, "gail", 0, [0.3] * 40, TUNED["gail"], rollout=16_384)
+    write_rows(tmp_path / f"{stability.LR}.csv", lr)
+    write_rows(tmp_path / f"{stability.BUDGET}.csv", long)
+    assert sweep.main([stability.LR, "--report-only", "--results-dir", str(tmp_path)]) == 0
+    text = (tmp_path / "RESULTS.md").read_text()
+    assert "| gail | 0.0001 | slil.yml | `p` | 0 | 0.20 | never (0/1) |" in text
+    assert "| gail | 0.0003 | Walker2d-v4-tuned | `p` | 0 | 0.30 | never (0/1) |" in text
+    assert "- gail: slil.yml: the task's slil.yml entry" in text
+    # errorbar's label is its container's; the container's first line is the data line
+    lines = {bars.get_label(): bars.lines[0] for bars in saved[-1].axes[0].containers}
+    sweep_line = next(line for label, line in lines.items() if label.startswith("gail (slil.yml"))
+    assert list(sweep_line.get_xdata()) == [1e-4, 1e-3] and sweep_line.get_linestyle() == "-"
+    point = lines["gail (Walker2d-v4-tuned)"]
+    assert list(point.get_xdata()) == [3e-4] and point.get_linestyle() == "None"
 
 
 def test_reports_say_not_run_yet_without_rows(tmp_path):

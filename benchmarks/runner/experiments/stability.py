@@ -12,7 +12,8 @@
   much BC per rollout as λ = 1, so what is left of their lead over λ = 1 is the gate's own (:data:`CONTROLS`).
 - ``stability_lr`` (Fig. 12): SLIL and GAIL with the policy's (PPO's) learning rate at {3e-5, 1e-4, 3e-4, 1e-3,
   3e-3}, seeds 0-2, 500k env steps: final scaled return against learning rate.  GAIL's discriminator keeps its
-  setting's learning rate (``disc_lr``): the paper varies the policy's.
+  setting's learning rate (``disc_lr``): the paper varies the policy's.  GAIL sweeps on the comparison's setting
+  (``slil.yml``'s PPO, GAILLearner's defaults), not on its tuned entry (:data:`LR_SETTINGS`).
 - ``stability_budget`` (Fig. 13): SLIL and GAIL to 2M env steps, seeds 0-2, curves with the seed spread; its
   GAIL curve at 1M env steps is the issue's goal (≥ 0.7 scaled return with 18 demonstrations).
 
@@ -21,6 +22,19 @@ hyperparameters file, written by ``benchmarks/tune.py write`` from its Optuna st
 env steps a trial) — and on ``slil.yml``'s task entry otherwise.  The grid reads the entries when it is built, so
 a cell's overrides are the whole setting and a cell made before an entry existed is another cell (its rows stay,
 named by their setting).  Each row's ``setting`` column names what it ran on.
+
+One exception, GAIL in the learning-rate sweep (:data:`LR_SETTINGS`, decided in session 30).  GAIL's tuned
+entry has a discriminator learning rate of 1.2e-5, the bottom of its sampler's range, and its discriminator
+never learns: in the 2M cell it calls 99.5-100% of the expert's transitions expert and 0-8% of the generator's
+generator from 200k to 2M env steps, so the reward a step stays at 0.74-0.79 for every transition, an alive
+bonus (``benchmarks/gail_discriminator.py``; RESULTS.md, "What GAIL's discriminator does in training").  Sweeping
+the policy's learning rate on it measures PPO on a survival bonus, not the adversarial training whose
+instability §5.4 claims grows with the learning rate.  The comparison's GAIL (``slil.yml``'s PPO settings,
+GAILLearner's defaults: ``disc_lr=1e-3``, 8 discriminator updates a 512-step round) has a discriminator that
+learns (it accepts 0.03-0.05 of the policy's transitions and 0.98 of unseen expert ones: the ``gail_check``
+section), so GAIL sweeps there, all five rates included (no 2M cell of that setting exists to read its own
+3e-4 from), at about 2.2 ms an env step against the tuned entry's 5.  The tuned GAIL's own point (1.9e-5, from
+the 2M cells) stays in the table.
 
 Shared cells.  A runner cell trains in chunks that end at the same targets (every 50k env steps) whatever its
 budget, each chunk reseeded from the cell seed and chunk index and evaluated on seeds from the cell seed alone
@@ -68,6 +82,9 @@ CONTROLS = (("bc_alone", "BC alone", {"use_density_reward": False}, (1, 2, 5)),
             ("bc_step1", "1 BC step a closed iteration", {"bc_steps": 1}, (2, 5)))
 BC_ALONE = CONTROLS[0][2]
 LEARNING_RATES = (3e-5, 1e-4, 3e-4, 1e-3, 3e-3)
+#: the learning-rate sweep's setting where it is not the method's :func:`setting` (module docstring: the tuned
+#: GAIL's discriminator never learns, so its learning-rate sweep would measure PPO on an alive bonus)
+LR_SETTINGS: Dict[str, Tuple[str, Dict[str, Any]]] = {"gail": ("slil.yml", {})}
 SWEEP_TIMESTEPS, LONG_TIMESTEPS = 500_000, 2_000_000
 #: the paper's threshold for "reached": env steps to the first evaluation at or above it
 REACHED = 0.8
@@ -80,6 +97,8 @@ LAMBDA, LR, BUDGET = "stability_lambda", "stability_lr", "stability_budget"
 #: CPU seconds per env step for --dry-run before cells have finished: SLIL's 500k comparison cells took
 #: 560-1,010 s (about 1.7 ms a step), GAIL's tuned trial 11 of its study 1,045 s for 200k steps (5 ms)
 SECONDS_PER_STEP = {"slil": 1.7e-3, "gail": 5e-3}
+#: GAIL on slil.yml's PPO (the comparison's 500k GAIL cells: 865-1,412 s, about 2.2 ms an env step)
+GAIL_SLIL_YML_SECONDS_PER_STEP = 2.2e-3
 
 
 # ------------------------------------------------------------------------------------------- settings
@@ -93,6 +112,11 @@ def setting(method: str) -> Tuple[str, Dict[str, Any]]:
         return ENTRY, entry_hyperparams(method, ENTRY)
     except SLILInputError:
         return "slil.yml", {}
+
+
+def lr_setting(method: str) -> Tuple[str, Dict[str, Any]]:
+    """(name, overrides) of the setting ``method``'s learning-rate sweep runs on (:data:`LR_SETTINGS`)."""
+    return LR_SETTINGS[method] if method in LR_SETTINGS else setting(method)
 
 
 def default_value(key: str) -> Any:
@@ -169,8 +193,9 @@ def lr_grid() -> List[Cell]:
     cells = []
     for seed in SEEDS:
         for method in METHODS:
-            _, base = setting(method)
-            own = float(effective(base, "learning_rate"))
+            _, base = lr_setting(method)
+            # the setting's own rate is read from its 2M stability_budget cells, where they run that setting
+            own = float(effective(base, "learning_rate")) if base == setting(method)[1] else None
             cells += [_cell(LR, method, seed, SWEEP_TIMESTEPS, {**base, "learning_rate": value})
                       for value in LEARNING_RATES if value != own]
     return cells
@@ -188,6 +213,8 @@ def lr_variant(cell: Cell) -> str:
 
 def work(cell: Cell) -> float:
     """A cell's estimated CPU seconds (``seconds_per_step`` is 1)."""
+    if cell.method == "gail" and set(cell.kwargs) <= {"learning_rate"}:
+        return cell.timesteps * GAIL_SLIL_YML_SECONDS_PER_STEP
     return cell.timesteps * SECONDS_PER_STEP.get(cell.method, 2e-3)
 
 
@@ -358,12 +385,14 @@ def lambda_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
                   path=results_dir / "RESULTS.md")
 
 
-def _newest_setting(points: Dict[tuple, Dict[str, Any]]) -> Dict[str, tuple]:
-    """method -> the (setting, package) its plot draws: the current setting's cells, their latest package."""
+def _newest_setting(points: Dict[tuple, Dict[str, Any]], setting_of=None) -> Dict[str, tuple]:
+    """method -> the (setting, package) its plot draws: the cells of the setting ``setting_of(method)`` names
+    (default :func:`setting`), their latest package."""
+    setting_of = setting_of or setting
     best: Dict[str, tuple] = {}
     for (method, _, name, package), entry in points.items():
         date = max(r["date"] for curve in entry["curves"].values() for r in curve)
-        rank = (name == setting(method)[0], date)
+        rank = (name == setting_of(method)[0], date)
         if method not in best or rank > best[method][0]:
             best[method] = (rank, (name, package))
     return {method: pick for method, (_, pick) in best.items()}
@@ -376,10 +405,11 @@ def _settings_lines(rows: List[Dict[str, str]], name: str) -> List[str]:
 
     lines = ["", "CPU cost of the finished cells against `--dry-run`'s estimate before any had finished:", "",
              *cost_lines(rows, get(name)), "", "Settings (what a new cell runs on):"]
+    setting_of = lr_setting if name == LR else setting
     for method in METHODS:
-        name, overrides = setting(method)
+        entry, overrides = setting_of(method)
         shown = json.dumps(overrides, sort_keys=True) if overrides else "the task's slil.yml entry"
-        lines.append(f"- {method}: {name}: {shown}")
+        lines.append(f"- {method}: {entry}: {shown}")
     return lines
 
 
@@ -396,13 +426,17 @@ def lr_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     results_dir = Path(results_dir)
     rows = [r for r in rows if r.get("cell_id") and r.get("experiment", LR) == LR]
     points = swept_points(rows, _read(results_dir, BUDGET), "learning_rate")
-    newest = _newest_setting(points)
+    newest = _newest_setting(points, lr_setting)
     lines = [f"![final scaled return against learning rate]({LR}.png)", "",
              f"SLIL and GAIL on {TASK}, {N_DEMONSTRATIONS} demonstrations, {SWEEP_TIMESTEPS:,} env steps, "
              "the policy's (PPO's) learning rate swept (GAIL's discriminator keeps its setting's). Final: per "
              f"seed the mean of its last {TAIL} evaluations ({N_EVAL} episodes each, env seeds no training used, "
-             "true reward, deterministic policy), mean ± std over seeds. The setting's own learning rate comes "
-             f"from the `stability_budget` cells, cut at {SWEEP_TIMESTEPS:,} env steps.", "",
+             "true reward, deterministic policy), mean ± std over seeds. A tuned setting's own learning rate "
+             f"comes from the `stability_budget` cells, cut at {SWEEP_TIMESTEPS:,} env steps. GAIL sweeps on "
+             "the comparison's setting (slil.yml's PPO, the discriminator at GAILLearner's defaults), not its "
+             "tuned entry, whose discriminator never learns (the module docstring of "
+             "`benchmarks/runner/experiments/stability.py`); the plot draws the tuned entry's own point as an "
+             "open marker.", "",
              "| method | learning rate | setting | package | seeds | final scaled return | reached 0.8 at |",
              "|---|---:|---|---|---|---:|---:|"]
     for (method, value, name, package), entry in sorted(points.items()):
@@ -422,6 +456,15 @@ def lr_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
         ax.errorbar([v for v, _ in drawn], [np.mean(f) for f in finals], yerr=[np.std(f) for f in finals],
                     color=f"C{color}", marker="o", capsize=3,
                     label=f"{method} ({newest[method][0]}, package {newest[method][1]})")
+        # the method's other settings at the same package (GAIL's tuned entry at its own rate): open markers
+        for name in sorted({key[2] for key in points if key[0] == method and key[3] == newest[method][1]}
+                           - {newest[method][0]}):
+            other = sorted((key[1], entry) for key, entry in points.items()
+                           if key[0] == method and key[2] == name and key[3] == newest[method][1])
+            finals = [[s["final"] for s in entry["seeds"]] for _, entry in other]
+            ax.errorbar([v for v, _ in other], [np.mean(f) for f in finals], yerr=[np.std(f) for f in finals],
+                        color=f"C{color}", marker="s", mfc="none", ls="none", capsize=3,
+                        label=f"{method} ({name})")
     ax.set_xscale("log")
     # the swept rates as the ticks: a log axis's own minor labels (3 × 10⁻⁵, 4 × 10⁻⁵ ...) ran into each other
     ax.set_xticks(LEARNING_RATES, [f"{value:g}" for value in LEARNING_RATES])
