@@ -190,6 +190,22 @@ def test_rows_carry_the_measures_and_the_figures_are_drawn_from_them(tmp_path):
     assert "0.010 / 0.200" in text  # the floor and ceiling from the expert's rows
 
 
+def test_fig8_has_one_legend_beside_its_panels_not_one_over_each(tmp_path, monkeypatch):
+    # a legend inside each panel covered its points (session 29): one figure legend, each name once
+    import matplotlib.figure
+
+    saved = []
+    real_savefig = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda fig, *args, **kwargs: (saved.append(fig), real_savefig(fig, *args, **kwargs)))
+    assert mc.plot_emd_return(_fake_rows(np.random.default_rng(0)), tmp_path / "emd.png")
+    fig = saved[-1]
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["expert", "slil", "bc", "EMD floor", "EMD ceiling"]
+    assert "(2 seeds)" in fig.axes[0].get_title()
+
+
 def test_report_draws_with_a_single_seed_and_coincident_points(tmp_path):
     rows = [r for r in _fake_rows(np.random.default_rng(1)) if r["seed"] == "0"]
     for r in rows:  # a deterministic policy that ends every episode at one spot: a singular KDE
@@ -372,4 +388,6 @@ def test_fig1_density_is_empty_when_every_point_is_off_the_panel():
 def test_every_reported_name_has_a_look_of_its_own():
     looks = [tuple(sorted(mc.plot_style(name).items())) for name in mc.ORDER]
     assert len(set(looks)) == len(mc.ORDER)  # more names than matplotlib's 10 colours, none drawn alike
+    # and none shares a colour: a marker alone (at 5 points) did not tell slil_density_only from slil
+    assert len({mc.plot_style(name)["color"] for name in mc.ORDER}) == len(mc.ORDER)
     assert mc.plot_style(mc.EXPERT)["color"] == "black"

@@ -416,14 +416,20 @@ def variant_of(row: Dict[str, str]) -> str:
 ORDER = (EXPERT, *METHODS, *VARIANTS)
 
 
+#: the names' colours, in :data:`ORDER` after the expert's black: matplotlib's 10, then dark ones far from them
+#: (reusing C0, C1, ... past 10 names drew slil_density_only in slil's orange and dril_no_bc in bc's green)
+PALETTE = tuple(f"C{i}" for i in range(10)) + ("navy", "olive", "maroon", "teal", "indigo", "sienna")
+
+
 def plot_style(name: str) -> Dict[str, str]:
     """A name's colour, marker and line style in every figure: fixed by its place in :data:`ORDER` (not by which
-    names a panel has), and past matplotlib's 10 colours the marker and line style change, so no two names
-    look alike."""
+    names a panel has); past matplotlib's 10 colours the colour comes from the rest of :data:`PALETTE` and the
+    marker and line style change too, so no two names look alike."""
     if name == EXPERT:
         return {"color": "black", "marker": "o", "linestyle": "-"}
-    i = ORDER.index(name) if name in ORDER else len(ORDER)
-    return {"color": f"C{i % 10}", "marker": "os^D"[i // 10 % 4], "linestyle": ("-", "--", ":", "-.")[i // 10 % 4]}
+    i = (ORDER.index(name) if name in ORDER else len(ORDER)) - 1
+    return {"color": PALETTE[i % len(PALETTE)], "marker": "os^D"[i // 10 % 4],
+            "linestyle": ("-", "--", ":", "-.")[i // 10 % 4]}
 
 
 def _newest(rows: List[Dict[str, str]]) -> List[Dict[str, str]]:
@@ -632,32 +638,41 @@ def plot_emd_return(rows: List[Dict[str, str]], path: Path) -> bool:
                     key=lambda k: (TASKS.index(k[0]) if k[0] in TASKS else 9, -int(k[1])))
     if not panels:
         return False
-    fig, axes = plt.subplots(len(EVALUATIONS), len(panels), figsize=(4.6 * len(panels), 3.8 * len(EVALUATIONS)),
-                             squeeze=False)
+    fig, axes = plt.subplots(len(EVALUATIONS), len(panels), figsize=(4.6 * len(panels) + 1.8,
+                                                                   3.8 * len(EVALUATIONS)), squeeze=False)
+    # one legend for the figure, beside the panels: a name looks the same in every panel (plot_style), and
+    # a legend in each panel covered its points (session 29)
+    handles: Dict[str, Any] = {}
     for j, (task, n_demos) in enumerate(panels):
         references = _references(rows, task)
         for i, evaluation in enumerate(EVALUATIONS):
             ax = axes[i][j]
             names = [n for n in ORDER if (task, n_demos if n != EXPERT else "", n, evaluation) in means]
+            seeds = set()
             for name in names:
                 entry = means[(task, n_demos if name != EXPERT else "", name, evaluation)]
                 if "emd_to_expert" not in entry or "scaled_return" not in entry:
                     continue
                 (x, dx, _), (y, dy, _) = entry["emd_to_expert"], entry["scaled_return"]
                 look = plot_style(name)
-                ax.errorbar(x, y, xerr=dx, yerr=dy, fmt=look["marker"], color=look["color"], ms=5, capsize=2,
-                            label=f"{name} ({len(entry['seeds'])})")
+                handles[name] = ax.errorbar(x, y, xerr=dx, yerr=dy, fmt=look["marker"], color=look["color"], ms=5,
+                                            capsize=2, label=name)
+                seeds.add(len(entry["seeds"]))
             for key, style in (("emd_floor", ":"), ("emd_ceiling", "--")):
                 if np.isfinite(references[key]):
-                    ax.axvline(references[key], color="gray", ls=style, lw=1,
-                               label=f"{key.split('_')[1]} {references[key]:.3g}")
+                    line = ax.axvline(references[key], color="gray", ls=style, lw=1)
+                    handles.setdefault(f"EMD {key.split('_')[1]}", line)
+                    ax.text(references[key], 0.99, f" {key.split('_')[1]} {references[key]:.3g}", fontsize=6.5,
+                            color="gray", transform=ax.get_xaxis_transform(), va="top", rotation=90)
             ax.axhline(1.0, color="lightgray", lw=0.6)
             ax.set_xlabel("EMD to the expert (" + ("fingertip x, y; m" if "Reacher" in task else "x-velocity; m/s")
                           + ")")
             ax.set_ylabel("scaled return")
-            ax.set_title(f"{task.split('/')[-1]}, {n_demos} demos, {evaluation}", fontsize=9)
-            ax.legend(fontsize=6.5, loc="best")
-    fig.tight_layout()
+            counts = "-".join(str(n) for n in sorted({min(seeds), max(seeds)})) if seeds else "0"
+            ax.set_title(f"{task.split('/')[-1]}, {n_demos} demos, {evaluation} ({counts} seeds)", fontsize=9)
+    order = [n for n in ORDER if n in handles] + [k for k in handles if k not in ORDER]
+    fig.legend([handles[n] for n in order], order, loc="center right", fontsize=7.5, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1 - 1.4 / fig.get_figwidth(), 1))
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return True
