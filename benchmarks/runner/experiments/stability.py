@@ -447,24 +447,23 @@ def lr_report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     if not points:
         lines.append("| — | — | not run yet | | | | |")
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    def draw(method: str, name: str, package: str, **style) -> None:
+        """The (method, setting, package) points as one errorbar series, mean ± std of the seeds' finals."""
+        pairs = sorted((key[1], entry) for key, entry in points.items()
+                       if key[0] == method and key[2:] == (name, package))
+        finals = [[s["final"] for s in entry["seeds"]] for _, entry in pairs]
+        ax.errorbar([v for v, _ in pairs], [np.mean(f) for f in finals], yerr=[np.std(f) for f in finals],
+                    capsize=3, **style)
+
     for color, method in enumerate(METHODS):
-        drawn = sorted((key[1], entry) for key, entry in points.items()
-                       if key[0] == method and key[2:] == newest.get(method))
-        if not drawn:
+        if method not in newest:
             continue
-        finals = [[s["final"] for s in entry["seeds"]] for _, entry in drawn]
-        ax.errorbar([v for v, _ in drawn], [np.mean(f) for f in finals], yerr=[np.std(f) for f in finals],
-                    color=f"C{color}", marker="o", capsize=3,
-                    label=f"{method} ({newest[method][0]}, package {newest[method][1]})")
+        name, package = newest[method]
+        draw(method, name, package, color=f"C{color}", marker="o", label=f"{method} ({name}, package {package})")
         # the method's other settings at the same package (GAIL's tuned entry at its own rate): open markers
-        for name in sorted({key[2] for key in points if key[0] == method and key[3] == newest[method][1]}
-                           - {newest[method][0]}):
-            other = sorted((key[1], entry) for key, entry in points.items()
-                           if key[0] == method and key[2] == name and key[3] == newest[method][1])
-            finals = [[s["final"] for s in entry["seeds"]] for _, entry in other]
-            ax.errorbar([v for v, _ in other], [np.mean(f) for f in finals], yerr=[np.std(f) for f in finals],
-                        color=f"C{color}", marker="s", mfc="none", ls="none", capsize=3,
-                        label=f"{method} ({name})")
+        for other in sorted({key[2] for key in points if key[0] == method and key[3] == package} - {name}):
+            draw(method, other, package, color=f"C{color}", marker="s", mfc="none", ls="none",
+                 label=f"{method} ({other})")
     ax.set_xscale("log")
     # the swept rates as the ticks: a log axis's own minor labels (3 × 10⁻⁵, 4 × 10⁻⁵ ...) ran into each other
     ax.set_xticks(LEARNING_RATES, [f"{value:g}" for value in LEARNING_RATES])
