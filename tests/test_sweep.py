@@ -726,3 +726,38 @@ def test_cost_lines_set_each_tasks_finished_cells_against_the_constant_estimate(
     rows.append({**lost.columns(), "package": "p", "wall_s": "nan", "env_steps": "0"})
     assert cost_lines(rows, experiment)[2:] == ["| Hopper-v4 | 2 | 1.00 | 1.50 | 1.50 |"]
     assert cost_lines([], experiment)[2:] == ["| — | 0 | | | |"]
+
+
+def test_a_resumed_cell_costs_its_training_over_every_attempt_not_its_last_attempts_wall_time():
+    """``wall_s`` times only the attempt that finished a cell; its curve's ``train_s`` sums every attempt's
+    training, so a cell resumed near its end is counted by that (the larger) in the cost table and the
+    estimate."""
+    from runner.dispatch import estimate_seconds
+    from runner.experiments import Experiment
+    from runner.reporting import cost_lines
+
+    experiment = Experiment("costs", lambda: [], lambda cell, workdir: [], seconds_per_step=1e-3)
+    cell = Cell.make("costs", "Walker2d-v4", "gail", 4, 0, 1_800_000)
+    rows = [{**cell.columns(), "package": "p", "wall_s": "900.0", "env_steps": str(s), "train_s": str(t)}
+            for s, t in ((900_000, 3000.0), (1_800_000, 5400.0))]
+    assert cost_lines(rows, experiment)[2:] == ["| Walker2d-v4 | 1 | 0.50 | 1.50 | 3.00 |"]
+    assert estimate_seconds(experiment, cell, rows) == pytest.approx(5400.0)
+
+
+def test_the_estimate_takes_a_methods_rate_from_its_own_task_then_another_task_then_the_constant():
+    from runner.dispatch import estimate_seconds
+    from runner.experiments import Experiment
+
+    experiment = Experiment("costs", lambda: [], lambda cell, workdir: [], seconds_per_step=1e-3)
+
+    def finished(task, method, wall):
+        cell = Cell.make("costs", task, method, 4, 0, 1_000_000)
+        return {**cell.columns(), "package": "p", "wall_s": str(wall), "env_steps": "1000000"}
+
+    rows = [finished("Walker2d-v4", "gail", 10_000.0), finished("Hopper-v4", "gail", 6_000.0),
+            finished("Walker2d-v4", "slil", 2_000.0)]
+    walker, hopper = (Cell.make("costs", task, "gail", 18, 1, 500_000) for task in ("Walker2d-v4", "Hopper-v4"))
+    assert estimate_seconds(experiment, walker, rows) == pytest.approx(5_000.0)  # its own task's rate
+    assert estimate_seconds(experiment, hopper, rows[:1]) == pytest.approx(5_000.0)  # Walker2d's gail rate
+    assert estimate_seconds(experiment, Cell.make("costs", "Hopper-v4", "bc", 4, 0, 500_000),
+                            rows) == pytest.approx(500.0)  # no bc cell finished: the constant

@@ -5,7 +5,7 @@ from __future__ import annotations
 import datetime as dt
 import signal
 from pathlib import Path
-from typing import Any, Dict, List, Sequence
+from typing import Any, Dict, List, Sequence, Tuple
 
 from runner.cells import Cell
 from runner.store import ResultStore
@@ -121,16 +121,43 @@ def row_cell(row: Dict[str, str]) -> Cell:
                      int(row["seed"]), int(row["timesteps"]), json.loads(row.get("overrides") or "{}"))
 
 
+def cell_seconds(rows: Sequence[Dict[str, str]]) -> Dict[tuple, Tuple[Dict[str, str], float]]:
+    """(cell id, package) -> (one of the cell's rows, the CPU seconds it took) for every finished cell whose
+    worker recorded its time (a lost worker's NaN is left out).  The seconds are the worker's ``wall_s`` or,
+    where larger, the training seconds the cell's curve summed over all its attempts (its rows' ``train_s``):
+    ``wall_s`` times the last attempt only, so a cell resumed from a checkpoint near its end would otherwise
+    seem nearly free."""
+    cells: Dict[tuple, Tuple[Dict[str, str], float]] = {}
+    for row in rows:
+        wall = row.get("wall_s")
+        if not row.get("cell_id") or wall in (None, "") or float(wall) != float(wall):
+            continue
+        key = (row["cell_id"], row.get("package", ""))
+        seconds = max(float(wall), _float(row.get("train_s")), cells[key][1] if key in cells else 0.0)
+        cells[key] = (row, seconds)
+    return cells
+
+
+def _float(value) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return 0.0
+    return number if number == number else 0.0
+
+
 def estimate_seconds(experiment, cell: Cell, finished: Sequence[Dict[str, str]]) -> float:
     """CPU seconds ``cell`` should take: seconds per unit of work (``experiment.work``: env steps by default) of
-    finished cells of the same task and method (their recorded ``wall_s`` over their work), else the
+    the finished cells (:func:`cell_seconds`) of the same task and method, else of the same method on any task
+    (a tuned setting's price carries over from one task to the next far better than the constant), else the
     experiment's ``seconds_per_step`` constant."""
-    rates = []
-    for r in finished:
-        if (r.get("cell_id") and r.get("task") == cell.task and r.get("method") == cell.method
-                and r.get("wall_s") not in (None, "") and float(r["wall_s"]) == float(r["wall_s"])):
-            work = experiment.work(row_cell(r))
-            if work > 0:
-                rates.append(float(r["wall_s"]) / work)
+    same_task, same_method = [], []
+    for row, seconds in cell_seconds(finished).values():
+        if row.get("method") != cell.method:
+            continue
+        work = experiment.work(row_cell(row))
+        if work > 0:
+            (same_task if row.get("task") == cell.task else same_method).append(seconds / work)
+    rates = same_task or same_method
     rate = sum(rates) / len(rates) if rates else experiment.seconds_per_step
     return rate * experiment.work(cell)

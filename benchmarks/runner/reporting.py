@@ -291,21 +291,17 @@ def demonstration_modes(task: str, n_demonstrations: int):
 def cost_lines(rows: List[Dict[str, str]], experiment) -> List[str]:
     """A table of what an experiment's finished cells cost against what ``--dry-run`` estimated for them before
     any had finished (``experiment.work(cell) × seconds_per_step``; once cells finish, ``--dry-run`` uses their
-    measured rates instead), per task: wall seconds of the worker that ran each cell (one core a worker, so
-    about its CPU time; a resumed cell counts its last attempt only)."""
-    from runner.dispatch import row_cell
+    measured rates instead), per task: the CPU seconds of each cell (:func:`runner.dispatch.cell_seconds`: its
+    worker's wall time, one core a worker, or its training time over every attempt where a resumed cell's last
+    attempt was shorter)."""
+    from runner.dispatch import cell_seconds, row_cell
 
-    cells: Dict[tuple, Dict[str, str]] = {}
-    for row in rows:
-        wall = row.get("wall_s")
-        if row.get("cell_id") and wall not in (None, "") and float(wall) == float(wall):  # NaN: a lost worker
-            cells[(row["cell_id"], row["package"])] = row
     per_task: Dict[str, List[float]] = {}
-    for row in cells.values():
+    for row, seconds in cell_seconds(rows).values():
         totals = per_task.setdefault(row["task"], [0, 0.0, 0.0])
         totals[0] += 1
         totals[1] += experiment.work(row_cell(row)) * experiment.seconds_per_step
-        totals[2] += float(row["wall_s"])
+        totals[2] += seconds
     lines = ["| task | cells finished | estimated (CPU-hours) | took (CPU-hours) | took / estimated |",
              "|---|---:|---:|---:|---:|"]
     for task, (count, estimate, took) in sorted(per_task.items()):

@@ -30,7 +30,9 @@ nothing of a tuned setting's price until cells of it have finished.  GAIL's entr
 rounds of 16,384 env steps (so its evaluations fall at round ends, about every 50k) of 20 epochs of batch 8 on a
 256×256 network.  Its study's trial 11 (these settings) logged 1,036 s of training for 200k env steps, 5.2 ms a
 step; one round of a tiny Walker2d-v4 cell took 232 CPU-seconds here on 2026-12-20 (two other jobs running),
-14 ms a step; the estimate counts 3.4 ms (``seconds_per_step`` 2e-3 × gail's cost 1.7).
+14 ms a step; the estimate counts 3.4 ms (``seconds_per_step`` 2e-3 × gail's cost 1.7) until a tuned GAIL
+cell finishes, whose rate the other task's cells then take (``runner.dispatch.estimate_seconds``); its
+Walker2d-v4 cell at 4 demonstrations ran 10.6 ms a step beside another job on 2026-12-23.
 
     python benchmarks/sweep.py tuned_comparison [--dry-run] [--workers 2] [--only method=gail]
     python benchmarks/sweep.py tuned_comparison --report-only
