@@ -11,7 +11,8 @@ over a round's updates) and the GAIL reward and the true return of the generator
 
 Per GAIL cell of the named experiments that has run on this machine and package version, the logged values
 nearest each multiple of ``--every`` env steps.  Writes ``benchmarks/results/gail_discriminator.csv`` and the
-RESULTS.md section ``gail_discriminator``.
+RESULTS.md section ``gail_discriminator``.  The logs stay in the machine's cache, so the CSV keeps the rows that
+earlier machines read (:func:`merge`); a cell resumed here from repository state has only its later steps here.
 
     python benchmarks/gail_discriminator.py [--experiment gail_goal --experiment stability_budget] [--every 200000]
 """
@@ -44,18 +45,36 @@ def read_scalars(tb_dir: Path) -> Dict[str, Dict[int, float]]:
 
 
 def at_checkpoints(series: Dict[str, Dict[int, float]], every: int) -> List[Dict[str, float]]:
-    """One row per multiple of ``every`` up to the last logged step: each tag's value logged nearest it."""
+    """One row per multiple of ``every`` up to the last logged step: each tag's value logged nearest it, if that
+    is within ``every / 2`` of it.  The bound matters for a cell resumed on a fresh machine: its log there starts
+    where the repository state did (say 950k), and a checkpoint at 200k must not show the 950k value."""
     steps = sorted({step for values in series.values() for step in values})
     rows = []
     for target in range(every, (steps[-1] if steps else 0) + every // 2 + 1, every):
         row = {"env_steps": target}
         for column, tag in TAGS.items():
             values = series.get(tag) or {}
-            row[column] = round(values[min(values, key=lambda s: abs(s - target))], 4) if values else ""
+            nearest = min(values, key=lambda s: abs(s - target)) if values else None
+            near = nearest is not None and abs(nearest - target) <= every // 2
+            row[column] = round(values[nearest], 4) if near else ""
+        if all(row[column] == "" for column in TAGS):
+            continue
         if row["gail_return"] != "" and row["episode_length"]:
             row["gail_reward_per_step"] = round(row["gail_return"] / row["episode_length"], 4)
         rows.append(row)
     return rows
+
+
+def merge(kept: List[Dict], found: List[Dict]) -> List[Dict]:
+    """The CSV's earlier rows with this machine's ``found`` ones over them, ordered by experiment, variant, seed
+    and env steps.  The logs live in each machine's cache, so a cell read on an earlier machine keeps its rows
+    (with their package); a row of the same cell, package and env steps read here replaces the earlier one."""
+
+    def key(row: Dict) -> tuple:
+        return (row["experiment"], row["variant"], int(row["seed"]), row["package"], int(row["env_steps"]))
+
+    by_key = {key(row): {c: row.get(c, "") for c in COLUMNS} for row in [*kept, *found]}
+    return [by_key[k] for k in sorted(by_key)]
 
 
 def rows(experiment_names, every: int, package: str, workroot: Path) -> List[Dict]:
@@ -88,7 +107,7 @@ def _value(row: Dict, column: str, digits: int) -> str:
 def main(argv=None) -> int:
     from runner.dispatch import default_workroot
     from runner.provenance import code_version
-    from runner.reporting import RESULTS_DIR, write_rows, write_section
+    from runner.reporting import RESULTS_DIR, read_rows, write_rows, write_section
 
     parser = argparse.ArgumentParser(prog="gail_discriminator.py", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -108,15 +127,17 @@ def main(argv=None) -> int:
         print("gail_discriminator.py: no GAIL cell of these experiments has run here on this package version")
         return 1
     # atomically, in COLUMNS' order (a checkpoint without a GAIL reward has no reward a step)
-    write_rows(RESULTS_DIR / "gail_discriminator.csv", [{c: r.get(c, "") for c in COLUMNS} for r in found])
+    table = merge(read_rows(RESULTS_DIR / "gail_discriminator.csv"), found)
+    write_rows(RESULTS_DIR / "gail_discriminator.csv", table)
     lines = ["| experiment | variant | seed | env steps | D's accuracy, expert | D's accuracy, generator | GAIL "
              "reward a step | GAIL reward an episode | true return an episode | episode length |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    lines += [f"| {r['experiment']} | {r['variant']} | {r['seed']} | {r['env_steps'] // 1000:,}k | "
+    lines += [f"| {r['experiment']} | {r['variant']} | {r['seed']} | {int(r['env_steps']) // 1000:,}k | "
               f"{_value(r, 'disc_acc_expert', 3)} | {_value(r, 'disc_acc_gen', 3)} | "
               f"{_value(r, 'gail_reward_per_step', 3)} | {_value(r, 'gail_return', 1)} | "
-              f"{_value(r, 'true_return', 0)} | {_value(r, 'episode_length', 0)} |" for r in found]
-    lines += ["", f"Package `{package}`. From each GAIL cell's TensorBoard log (`imitation`'s): the discriminator "
+              f"{_value(r, 'true_return', 0)} | {_value(r, 'episode_length', 0)} |" for r in table]
+    packages = ", ".join(f"`{p}`" for p in sorted({r["package"] for r in table}))
+    lines += ["", f"Package {packages}. From each GAIL cell's TensorBoard log (`imitation`'s): the discriminator "
               "D's accuracy on the expert's and on the generator's transitions (mean over the round's updates), "
               "the GAIL reward (`-log(1 - D)`, what PPO maximizes) a step and summed over a training episode, "
               "and the training episodes' true return and length (the env as the cell trains on it: without "

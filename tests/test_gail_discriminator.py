@@ -55,3 +55,28 @@ def test_an_unknown_experiment_is_one_line_naming_it(capsys):
     assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith("gail_discriminator.py: error: --experiment nosuch: no such experiment; known: ")
+
+
+def test_a_checkpoint_far_from_every_logged_step_is_left_out_not_filled_from_a_later_step():
+    # a cell resumed on a fresh machine from repository state at 950k: its log here starts there
+    series = {gd.TAGS["disc_acc_gen"]: {960: 0.3, 1190: 0.4}, gd.TAGS["gail_return"]: {960: 5.0}}
+    rows = gd.at_checkpoints(series, 200)
+    assert [r["env_steps"] for r in rows] == [1000, 1200]
+    assert rows[0]["disc_acc_gen"] == 0.3 and rows[0]["gail_return"] == 5.0
+    assert rows[1]["disc_acc_gen"] == 0.4 and rows[1]["gail_return"] == ""  # 960 is 240 from 1200
+
+
+def test_rows_read_on_an_earlier_machine_are_kept_and_the_same_checkpoint_read_here_replaces_its_row():
+    def row(variant, seed, steps, gen, package="p"):
+        return {"experiment": "gail_goal", "variant": variant, "seed": seed, "env_steps": steps,
+                "disc_acc_gen": gen, "package": package}
+
+    # as read back from the CSV: every value a string
+    kept = [{k: str(v) for k, v in row("base", 0, 200, 0.1).items()},
+            {k: str(v) for k, v in row("no-termination", 0, 200, 0.9).items()},
+            {k: str(v) for k, v in row("base", 0, 1000, 0.2).items()}]
+    found = [row("base", 0, 1000, 0.5), row("base", 0, 1200, 0.6)]
+    merged = gd.merge(kept, found)
+    assert [(r["variant"], int(r["env_steps"]), float(r["disc_acc_gen"])) for r in merged] == [
+        ("base", 200, 0.1), ("base", 1000, 0.5), ("base", 1200, 0.6), ("no-termination", 200, 0.9)]
+    assert list(merged[0]) == list(gd.COLUMNS)
