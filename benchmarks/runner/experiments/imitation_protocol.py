@@ -428,7 +428,8 @@ def _plot(rows: List[Dict[str, str]], compared: List[Dict[str, str]], path: Path
                  "no termination", fontsize=9)
     ax.set_xlabel("env steps")
     ax.set_ylabel("return (raw)")
-    ax.legend(fontsize=7, loc="lower right")
+    # upper left: between the curve (low in the first half) and our expert's line at the top
+    ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
