@@ -60,7 +60,8 @@ def test_dry_run_lists_the_cells_of_the_methods_tuned_so_far(capsys, tmp_path):
     assert sweep.main(["tuned_comparison", "--dry-run", "--results-dir", str(tmp_path)]) == 0
     lines = capsys.readouterr().out.splitlines()
     listed = [line.split()[-1] for line in lines[:-1]]
-    assert lines[-1].startswith(f"{len(tuned) * 12} cells: 0 done, {len(tuned) * 12} pending, about ")
+    n = 12 * (len(tuned) + ("slil" in tuned))  # slil's entry brings the bc_only arm's 12 cells too
+    assert lines[-1].startswith(f"{n} cells: 0 done, {n} pending, about ")
     gail = [c for c in tc.grid() if c.method == "gail"]
     assert len(gail) == 12 and {c.id for c in gail} <= set(listed)
     assert all(c.kwargs == zoo_config.entry_hyperparams("gail", ENTRY) for c in gail)
@@ -102,6 +103,43 @@ def test_the_entry_reaches_the_learner_a_cell_trains_and_reopens(tmp_path):
     assert learner.trainer._disc_opt.param_groups[0]["lr"] == entry["disc_lr"]
     venv = learner.get_vec_normalize_env()
     assert (venv.norm_obs, venv.norm_reward) == (entry["normalize"]["norm_obs"], entry["normalize"]["norm_reward"])
+
+
+SLIL_ENTRY = {"learning_rate": 3e-4, "bc_coef": 0.5, "n_steps": 64, "batch_size": 32}
+
+
+def test_bc_only_runs_slils_entry_with_the_density_reward_off_after_the_tuned_methods(tuned_files):
+    """The ablation's arm joins the grid with SLIL's entry (none without it: the first test's grid has no
+    bc_only), each seed and count's cells after the tuned methods'; its learner is SLIL without the reward."""
+    from runner.train import learner_of
+
+    zoo_config.write_entry(tuned_files / "slil.yml", ENTRY, SLIL_ENTRY)
+    cells = tc.grid()
+    arm = [c for c in cells if c.method == "bc_only"]
+    assert {(c.task, c.n_demonstrations, c.seed) for c in arm} == {
+        (t, n, s) for t in ("Walker2d-v4", "Hopper-v4") for n in (4, 18) for s in (0, 1, 2)}
+    assert all(c.kwargs == SLIL_ENTRY and c.timesteps == 500_000 for c in arm)
+    assert learner_of(arm[0]) == ("slil", {"use_density_reward": False, **SLIL_ENTRY})
+    assert [c.method for c in cells[:8]] == ["slil", "slil", "bc", "bc", "dril", "dril", "bc_only", "bc_only"]
+
+
+def test_a_bc_only_cell_trains_slil_without_its_density_reward(tmp_path):
+    """SLIL's real entry through the cell's own path (one rollout of its n_steps, a checkpoint, reopened)."""
+    from runner.train import last_checkpoint, reopen_learner
+
+    entry = zoo_config.entry_hyperparams("slil", ENTRY)
+    [cell] = [c for c in tc.grid()
+              if (c.method, c.task, c.n_demonstrations, c.seed) == ("bc_only", "Hopper-v4", 4, 0)]
+    assert cell.kwargs == entry
+    cell = Cell.make(tc.NAME, cell.task, "bc_only", 4, 0, entry["n_steps"], entry)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(tc, "EVAL_EVERY", entry["n_steps"])
+        patch.setattr(tc, "N_EVAL", 1)
+        rows = tc.run(cell, tmp_path)
+    assert [r["env_steps"] for r in rows] == [entry["n_steps"]]
+    learner = reopen_learner(cell, last_checkpoint(tmp_path), seed=0)
+    assert learner.use_density_reward is False and learner.bc_coef == entry["bc_coef"]
+    assert learner.learning_rate == entry["learning_rate"]
 
 
 def test_a_bc_cell_fits_with_its_entry_epochs_not_the_comparisons(tuned_files, monkeypatch, tmp_path):
@@ -182,3 +220,28 @@ def test_report_sets_each_method_beside_its_untuned_number_and_names_the_untuned
            "study's winner is written): `slil`, `gail`, `pwil_ppo`, `kde`." in text
     assert "or `--set`): dril 1 cell." in text
     assert json.loads(rows[0]["overrides"]) == DRIL_ENTRY  # what a cell's row records: its entry in full
+
+
+def test_report_gives_slil_minus_its_bc_term_seed_by_seed_beside_the_ablations_untuned_arm(tuned_files, tmp_path):
+    from runner.experiments import learner_ceiling
+
+    zoo_config.write_entry(tuned_files / "slil.yml", ENTRY, SLIL_ENTRY)
+    hopper = "Hopper-v4"
+    rows = (_rows(hopper, "slil", 4, 0, [0.9, 0.9, 0.9], SLIL_ENTRY)
+            + _rows(hopper, "slil", 4, 1, [0.8, 0.8, 0.8], SLIL_ENTRY)
+            + _rows(hopper, "bc_only", 4, 0, [0.7, 0.7, 0.7], SLIL_ENTRY)
+            + _rows(hopper, "bc_only", 4, 1, [0.9, 0.9, 0.9], SLIL_ENTRY)
+            + _rows(hopper, "bc_only", 4, 2, [0.5, 0.5, 0.5], SLIL_ENTRY))  # no slil seed 2: not paired
+    write_rows(tmp_path / f"{tc.NAME}.csv", rows)
+    # the ablation's untuned arm (no overrides); its slil cells are not the comparison's number
+    write_rows(tmp_path / "ablation.csv", _rows(hopper, "bc_only", 4, 0, [0.6] * 3, {}, "a", "ablation")
+               + _rows(hopper, "slil", 4, 0, [0.1] * 3, {}, "a", "ablation"))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(learner_ceiling, "ceiling_levels", lambda results_dir: {})
+        assert sweep.main(["tuned_comparison", "--report-only", "--results-dir", str(tmp_path)]) == 0
+    text = (tmp_path / "RESULTS.md").read_text()
+    assert [line for line in text.splitlines() if line.startswith("| Hopper")] == [
+        "| Hopper-v4 | 4 | slil | `p` | 0, 1 | 150,000 | 0.85 ± 0.05 | — | 400 |",
+        "| Hopper-v4 | 4 | bc_only | `p` | 0, 1, 2 | 150,000 | 0.70 ± 0.16 | 0.60 (1 seed) | 400 |"]
+    assert "- Hopper-v4, 4 demonstrations: +0.05 (seeds 0, 1: +0.20, -0.10)" in text
+    assert (tmp_path / f"{tc.NAME}.png").stat().st_size > 0

@@ -172,6 +172,25 @@ def package_groups(groups, newest: Dict[tuple, str], order=()):
         yield task, n_demos, method, package, group, seeds, older
 
 
+def paired_gaps(groups, method: str, control: str) -> List[str]:
+    """Markdown bullets of ``method`` − ``control`` in scaled return, seed by seed, per (task, demonstrations) of
+    :func:`tail_means`' ``groups`` where both ran the same seeds under the same package (a learner against itself
+    with one part removed: the difference is that part's share, and pairing by seed removes the seeds' spread)."""
+    import numpy as np
+
+    lines = []
+    for (task, n_demos, name, package), group in sorted(groups.items()):
+        if name != method:
+            continue
+        other = {g["seed"]: g["scaled_return"] for g in groups.get((task, n_demos, control, package), [])}
+        paired = [g for g in sorted(group, key=lambda g: g["seed"]) if g["seed"] in other]
+        gaps = [g["scaled_return"] - other[g["seed"]] for g in paired]
+        if gaps:
+            lines.append(f"- {task}, {n_demos} demonstrations: {np.mean(gaps):+.2f} (seeds "
+                         f"{', '.join(str(g['seed']) for g in paired)}: {', '.join(f'{x:+.2f}' for x in gaps)})")
+    return lines
+
+
 def newest_packages(rows: List[Dict[str, str]]) -> Dict[tuple, str]:
     """(task, n_demonstrations, method) -> the package version of its most recent row.  A method whose code
     changed keeps its older cells in the CSV (and the tables, marked); a curve is drawn for its current code only,

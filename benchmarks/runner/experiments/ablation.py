@@ -68,7 +68,7 @@ def check_override(key, value) -> None:
 def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
 
-    from runner.reporting import demonstration_modes, mean_std, plot_curves, tail_means, write_section
+    from runner.reporting import demonstration_modes, mean_std, paired_gaps, plot_curves, tail_means, write_section
     from sb3_slil.experts import expert_stats
 
     groups = tail_means(rows, TAIL)
@@ -106,15 +106,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
         lines.append("| " + " | ".join(cells) + " |")
     # the comparison: SLIL against the same learner without the density reward, seed by seed
     lines += ["", "SLIL − its BC term alone (scaled return, same seeds):", ""]
-    for (task, n_demos, method, package), group in sorted(groups.items()):
-        if method != "slil":
-            continue
-        other = {g["seed"]: g["scaled_return"] for g in groups.get((task, n_demos, "bc_only", package), [])}
-        gaps = [g["scaled_return"] - other[g["seed"]] for g in group if g["seed"] in other]
-        if gaps:
-            lines.append(f"- {task}, {n_demos} demonstrations: {np.mean(gaps):+.2f} (seeds "
-                         f"{', '.join(str(g['seed']) for g in group if g['seed'] in other)}: "
-                         f"{', '.join(f'{x:+.2f}' for x in gaps)})")
+    lines += paired_gaps(groups, "slil", "bc_only")
     lines += ["", "Learners (`sb3_slil.slil.ABLATIONS`): `slil` both terms of Eq. 4 with the default reward; "
               "`bc_only` the BC term alone (same network, optimizer and expert samples per iteration; its "
               "rollouts only count env steps); `density_only` the density reward alone (`bc_coef=0`); "

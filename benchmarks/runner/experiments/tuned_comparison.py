@@ -25,6 +25,11 @@ method and task before the next seed, a seed's 4-demonstration cells before its 
 sweep cut short compares the methods.  The report sets each method beside its untuned comparison number (4
 demonstrations: the comparison ran no other count) and draws the learner ceilings.
 
+One arm more (:data:`ARMS`): ``bc_only``, SLIL's entry with the density reward off (``sb3_slil.slil.ABLATIONS``,
+the ablation's learner), after the tuned methods of each seed and count; the report gives SLIL − bc_only seed by
+seed (the issue's "what the density reward adds beyond the BC term", on the tuned settings) and draws it dashed
+in SLIL's colour.  Offline BC's tuned entry is not that arm: another network, optimizer and data a step.
+
 ``--dry-run``'s estimate is the comparison's (its ``budget``: the registry's per-method ``cost``), which knows
 nothing of a tuned setting's price until cells of it have finished.  GAIL's entry is dearer than its defaults:
 rounds of 16,384 env steps (so its evaluations fall at round ends, about every 50k) of 20 epochs of batch 8 on a
@@ -56,6 +61,12 @@ NAME = "tuned_comparison"
 ENTRY = "Walker2d-v4-tuned"
 #: the methods tune.py tunes, in the order the comparison runs and reports them
 CANDIDATES = tuple(m for m in comparison.METHODS if m in TUNED_METHODS)
+#: learners of the SLIL family (``sb3_slil.slil.ABLATIONS``) run on a tuned method's entry: ``bc_only`` is SLIL's
+#: entry with the density reward off, the ablation's arm, so that SLIL − bc_only, seed by seed, is what the
+#: density reward adds beyond the BC term at the tuned settings (offline BC's own entry is another learner)
+ARMS = {"bc_only": "slil"}
+#: every learner of the grid, in the order it runs and is reported
+METHODS = CANDIDATES + tuple(ARMS)
 N_DEMONSTRATIONS, SEEDS = (4, 18), (0, 1, 2)
 
 
@@ -74,6 +85,11 @@ def tuned_entries() -> Dict[str, Optional[Dict[str, Any]]]:
     return entries
 
 
+def entry_of(method: str, entries: Dict[str, Optional[Dict[str, Any]]]) -> Optional[Dict[str, Any]]:
+    """The entry a learner of the grid runs: its own, or for an arm of :data:`ARMS` its method's."""
+    return entries.get(ARMS.get(method, method))
+
+
 def not_tuned(entries: Dict[str, Optional[Dict[str, Any]]]) -> List[str]:
     return [m for m in CANDIDATES if entries.get(m) is None]
 
@@ -84,9 +100,10 @@ def grid() -> List[Cell]:
     if missing:  # said where the grid is listed or run (stderr: --dry-run's listing is stdout)
         print(f"{NAME}: not tuned yet (no {ENTRY} entry, so not in the grid): {', '.join(missing)}; their cells "
               "join the grid once `python benchmarks/tune.py write` adds the entry", file=sys.stderr)
-    return [Cell.make(NAME, task, method, n_demos, seed, 0 if method == "bc" else TIMESTEPS, entries[method])
-            for seed in SEEDS for n_demos in N_DEMONSTRATIONS for method in CANDIDATES
-            if entries[method] is not None for task in TASKS]
+    return [Cell.make(NAME, task, method, n_demos, seed, 0 if method == "bc" else TIMESTEPS,
+                      entry_of(method, entries))
+            for seed in SEEDS for n_demos in N_DEMONSTRATIONS for method in METHODS
+            if entry_of(method, entries) is not None for task in TASKS]
 
 
 def run(cell: Cell, workdir: Path) -> List[Dict]:
@@ -99,17 +116,20 @@ def run(cell: Cell, workdir: Path) -> List[Dict]:
 
 def _of_current_entry(row: Dict[str, str], entries: Dict[str, Optional[Dict[str, Any]]]) -> bool:
     """Whether a row's cell ran its method's current entry, nothing more and nothing else."""
-    entry = entries.get(row["method"])
+    entry = entry_of(row["method"], entries)
     return entry is not None and json.loads(row.get("overrides") or "{}") == entry
 
 
 def _untuned(results_dir: Path) -> Dict[tuple, str]:
     """(task, demonstrations, method) -> the comparison's number for it (``results_dir/comparison.csv``, cells
-    without overrides, at the method's newest package), as a table cell."""
+    without overrides, at the method's newest package), as a table cell; an arm of :data:`ARMS` takes the
+    ablation's (``ablation.csv``: its cells run ``slil.yml``'s defaults too)."""
     from runner.reporting import mean_std, newest_packages, read_rows, tail_means
 
-    rows = [r for r in read_rows(Path(results_dir) / "comparison.csv")
-            if r.get("cell_id") and r.get("experiment", "comparison") == "comparison"
+    results_dir = Path(results_dir)
+    rows = [r for experiment, methods in (("comparison", CANDIDATES), ("ablation", tuple(ARMS)))
+            for r in read_rows(results_dir / f"{experiment}.csv")
+            if r.get("cell_id") and r.get("experiment", experiment) == experiment and r["method"] in methods
             and r.get("overrides", "{}") in ("", "{}")]
     groups, newest = tail_means(rows, TAIL, min_gap=EVAL_EVERY // 2), newest_packages(rows)
     out = {}
@@ -124,7 +144,15 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     import numpy as np
 
     from runner.experiments.learner_ceiling import ceiling_levels
-    from runner.reporting import mean_std, newest_packages, package_groups, plot_curves, tail_means, write_section
+    from runner.reporting import (
+        mean_std,
+        newest_packages,
+        package_groups,
+        paired_gaps,
+        plot_curves,
+        tail_means,
+        write_section,
+    )
     from sb3_slil.common.zoo_config import hyperparams_file
 
     results_dir = Path(results_dir)
@@ -147,11 +175,13 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
              "each, env seeds no training used, true reward, deterministic policy; BC: its one evaluation); "
              "mean ± std over seeds. Untuned: the comparison's number for the same task, demonstrations and "
              "method (its defaults: `slil.yml`'s PPO settings for the PPO-based ones; it ran 4 demonstrations "
-             "only).", "",
+             "only). `bc_only` is SLIL's entry with the density reward off (the ablation's arm, "
+             "`sb3_slil.slil.ABLATIONS`: the same network, optimizer and BC samples, no PPO update); its untuned "
+             "number is the ablation's.", "",
              "| task | demonstrations | method | package | seeds | env steps (min over seeds) | scaled return | "
              "untuned (comparison) | episode length |",
              "|---|---:|---|---|---|---:|---:|---:|---:|"]
-    for task, n_demos, method, package, group, seeds, older in package_groups(groups, newest, CANDIDATES):
+    for task, n_demos, method, package, group, seeds, older in package_groups(groups, newest, METHODS):
         lines.append(f"| {task} | {n_demos} | {method} | `{package}`{older} | {seeds} | "
                      f"{min(g['env_steps'] for g in group):,} | {mean_std(g['scaled_return'] for g in group)} | "
                      f"{untuned.get((task, n_demos, method), '—')} | "
@@ -176,6 +206,9 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
                   "since, a method without one now, or `--set`): "
                   + ", ".join(f"{m} {n} cell{'s' if n > 1 else ''}" for m, n in sorted(left_out.items()))
                   + ".", ""]
+    gaps = paired_gaps(groups, "slil", "bc_only")
+    lines += ["SLIL − `bc_only` on SLIL's entry (scaled return, same seeds): what the density reward adds beyond "
+              "the BC term at the tuned settings.", "", *(gaps or ["- no seed has both cells yet"]), ""]
     lines += ["A method with cells from several package versions is drawn at its newest; its older ones stay in "
               "the table, marked, below it. Black lines in the plot, where `learner_ceiling` has rows for the "
               "task: PPO on the task's true reward with `slil.yml`'s settings and with RL-Zoo's tuned ones (its "
@@ -185,7 +218,8 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
 
     lines += ["", "CPU cost of the finished cells against `--dry-run`'s estimate before any had finished:", "",
               *cost_lines(rows, get(NAME))]
-    plot_curves(kept, results_dir / f"{NAME}.png", TASKS, comparison.METHODS, levels=ceiling_levels(results_dir))
+    plot_curves(kept, results_dir / f"{NAME}.png", TASKS, comparison.METHODS, levels=ceiling_levels(results_dir),
+                dashed=ARMS)
     write_section(NAME, "Tuned comparison: every method on its tuned setting (issue 30)", lines,
                   path=results_dir / "RESULTS.md")
 
