@@ -17,10 +17,12 @@ def test_grid_changes_one_thing_at_a_time(capsys, tmp_path):
     cells = gail_goal.grid()
     assert [(gail_goal.variant(c), c.seed, c.timesteps) for c in cells] == [
         ("base", 0, 2_000_000), ("base", 1, 2_000_000), ("base", 2, 2_000_000),
-        *[(v, s, 1_000_000) for s in (0, 1, 2) for v in ("no-termination", "zoo-learner")]]
+        *[(v, s, 1_000_000) for s in (0, 1, 2) for v in ("no-termination", "zoo-learner")],
+        *[("weaker-discriminator", s, 1_000_000) for s in (0, 1, 2)]]
     assert all(c.task == "Walker2d-v4" and c.method == "gail" and c.n_demonstrations == 18 for c in cells)
     base, noterm, zoo = cells[0], cells[3], cells[4]
     assert base.kwargs == {} and noterm.kwargs == {"env_kwargs": {"terminate_when_unhealthy": False}}
+    assert cells[-1].kwargs == {"disc_lr": 1e-4}  # the discriminator's learning rate alone
     # RL-Zoo 2.x's Walker2d-v4 entry (learner_ceiling's zoo_tuned), all of it and nothing else
     assert zoo.kwargs == {"batch_size": 32, "n_steps": 512, "gamma": 0.99, "learning_rate": 5.05041e-05,
                           "ent_coef": 0.000585045, "clip_range": 0.1, "n_epochs": 20, "gae_lambda": 0.95,
@@ -28,7 +30,7 @@ def test_grid_changes_one_thing_at_a_time(capsys, tmp_path):
                           "normalize": {"norm_obs": True, "norm_reward": True}}
     assert gail_goal.variant_of({"learning_rate": 1e-3}) == "other"
     assert sweep.main([gail_goal.NAME, "--dry-run", "--results-dir", str(tmp_path)]) == 0  # none done there
-    assert "9 cells: 0 done, 9 pending" in capsys.readouterr().out
+    assert "12 cells: 0 done, 12 pending" in capsys.readouterr().out
     with pytest.raises(ValueError, match="takes no --set"):
         gail_goal.check_override("learning_rate", 1e-3)
 
@@ -120,6 +122,7 @@ def test_report_lines_up_the_variants_and_the_reference_cells(monkeypatch, tmp_p
         rows += _curve(gail_goal.NAME, "gail", seed, [0.1] * 10 + [0.2] * 10 + [0.3 + 0.1 * seed] * 20)
         rows += _curve(gail_goal.NAME, "gail", seed, [0.5] * 20, gail_goal.overrides_of("no-termination"))
         rows += _curve(gail_goal.NAME, "gail", seed, [0.8] * 20, gail_goal.overrides_of("zoo-learner"))
+        rows += _curve(gail_goal.NAME, "gail", seed, [0.3] * 20, gail_goal.overrides_of("weaker-discriminator"))
         budget += _curve("stability_budget", "gail", seed, [0.15] * 40, {"learning_rate": 1e-5})
         ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.66] * 20, package="bfb95fc")
         ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.3] * 20, task="Hopper-v4")
@@ -144,6 +147,9 @@ def test_report_lines_up_the_variants_and_the_reference_cells(monkeypatch, tmp_p
     assert zoo.endswith("| 0.80 ± 0.00 | 0.80 ± 0.00 | — | 0.80 ± 0.00 | met |")
     noterm = next(line for line in table if line.startswith("| no-termination, 1M (`p`) |"))
     assert noterm.endswith("| 0.50 ± 0.00 | not met |")
+    weaker = next(line for line in table if line.startswith("| weaker-discriminator, 1M (`p`) |"))
+    assert "| the discriminator's learning rate: 1e-4 (GAILLearner's 1e-3) | 0, 1, 2 |" in weaker
+    assert weaker.endswith("| 0.30 ± 0.00 | not met |")
     other = [line for line in table if line.startswith("| other, 1M (`p`) |")]
     assert len(other) == 2 and {line.split(" | ")[3] for line in other} == {"0.05", "0.07"}
     assert '`{"learning_rate":0.001}`' in other[0] + other[1]
