@@ -69,12 +69,23 @@ def test_dry_run_lists_the_cells_of_the_methods_tuned_so_far(capsys, tmp_path):
     assert "set by the cell itself" in capsys.readouterr().err
 
 
+def _one_rollout_reopened(cell, steps, workdir):
+    """A cell of ``steps`` env steps trained through its own path (one evaluation of one episode at the end, a
+    checkpoint), then its learner reopened from that checkpoint."""
+    from runner.train import last_checkpoint, reopen_learner
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(tc, "EVAL_EVERY", steps)
+        patch.setattr(tc, "N_EVAL", 1)
+        rows = tc.run(cell, workdir)
+    assert [r["env_steps"] for r in rows] == [steps]
+    return reopen_learner(cell, last_checkpoint(workdir), seed=0)
+
+
 def test_the_entry_reaches_the_learner_a_cell_trains_and_reopens(tmp_path):
     """gail's real entry through the cell's own path (make_learner, a chunk, a checkpoint, load_learner); only
     its rounds are cut to one short rollout, so that the test trains 128 env steps, not 16,384."""
     import torch.nn as nn
-
-    from runner.train import last_checkpoint, reopen_learner
 
     entry = zoo_config.entry_hyperparams("gail", ENTRY)
     [cell] = [c for c in tc.grid()
@@ -82,12 +93,7 @@ def test_the_entry_reaches_the_learner_a_cell_trains_and_reopens(tmp_path):
     assert cell.kwargs == entry
     short = {**entry, "gen_train_timesteps": entry["n_steps"]}
     cell = Cell.make(tc.NAME, cell.task, "gail", 4, 0, entry["n_steps"], short)
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(tc, "EVAL_EVERY", entry["n_steps"])
-        patch.setattr(tc, "N_EVAL", 1)
-        rows = tc.run(cell, tmp_path)
-    assert [r["env_steps"] for r in rows] == [entry["n_steps"]]
-    learner = reopen_learner(cell, last_checkpoint(tmp_path), seed=0)
+    learner = _one_rollout_reopened(cell, entry["n_steps"], tmp_path)
     ppo, policy = learner.gen_algo, learner.gen_algo.policy
     assert (ppo.learning_rate, ppo.n_steps, ppo.batch_size, ppo.n_epochs, ppo.gamma, ppo.gae_lambda) == (
         entry["learning_rate"], entry["n_steps"], entry["batch_size"], entry["n_epochs"], entry["gamma"],
@@ -125,19 +131,12 @@ def test_bc_only_runs_slils_entry_with_the_density_reward_off_after_the_tuned_me
 
 def test_a_bc_only_cell_trains_slil_without_its_density_reward(tmp_path):
     """SLIL's real entry through the cell's own path (one rollout of its n_steps, a checkpoint, reopened)."""
-    from runner.train import last_checkpoint, reopen_learner
-
     entry = zoo_config.entry_hyperparams("slil", ENTRY)
     [cell] = [c for c in tc.grid()
               if (c.method, c.task, c.n_demonstrations, c.seed) == ("bc_only", "Hopper-v4", 4, 0)]
     assert cell.kwargs == entry
     cell = Cell.make(tc.NAME, cell.task, "bc_only", 4, 0, entry["n_steps"], entry)
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(tc, "EVAL_EVERY", entry["n_steps"])
-        patch.setattr(tc, "N_EVAL", 1)
-        rows = tc.run(cell, tmp_path)
-    assert [r["env_steps"] for r in rows] == [entry["n_steps"]]
-    learner = reopen_learner(cell, last_checkpoint(tmp_path), seed=0)
+    learner = _one_rollout_reopened(cell, entry["n_steps"], tmp_path)
     assert learner.use_density_reward is False and learner.bc_coef == entry["bc_coef"]
     assert learner.learning_rate == entry["learning_rate"]
 
