@@ -18,11 +18,13 @@ def test_grid_changes_one_thing_at_a_time(capsys, tmp_path):
     assert [(gail_goal.variant(c), c.seed, c.timesteps) for c in cells] == [
         ("base", 0, 2_000_000), ("base", 1, 2_000_000), ("base", 2, 2_000_000),
         *[(v, s, 1_000_000) for s in (0, 1, 2) for v in ("no-termination", "zoo-learner")],
-        *[("weaker-discriminator", s, 1_000_000) for s in (0, 1, 2)]]
+        *[("weaker-discriminator", s, 1_000_000) for s in (0, 1, 2)],
+        *[("gradient-penalty", s, 1_000_000) for s in (0, 1, 2)]]
     assert all(c.task == "Walker2d-v4" and c.method == "gail" and c.n_demonstrations == 18 for c in cells)
     base, noterm, zoo = cells[0], cells[3], cells[4]
     assert base.kwargs == {} and noterm.kwargs == {"env_kwargs": {"terminate_when_unhealthy": False}}
-    assert cells[-1].kwargs == {"disc_lr": 1e-4}  # the discriminator's learning rate alone
+    assert cells[-4].kwargs == {"disc_lr": 1e-4}  # the discriminator's learning rate alone
+    assert cells[-1].kwargs == {"disc_grad_penalty": 10.0}  # the discriminator's loss alone
     # RL-Zoo 2.x's Walker2d-v4 entry (learner_ceiling's zoo_tuned), all of it and nothing else
     assert zoo.kwargs == {"batch_size": 32, "n_steps": 512, "gamma": 0.99, "learning_rate": 5.05041e-05,
                           "ent_coef": 0.000585045, "clip_range": 0.1, "n_epochs": 20, "gae_lambda": 0.95,
@@ -30,7 +32,7 @@ def test_grid_changes_one_thing_at_a_time(capsys, tmp_path):
                           "normalize": {"norm_obs": True, "norm_reward": True}}
     assert gail_goal.variant_of({"learning_rate": 1e-3}) == "other"
     assert sweep.main([gail_goal.NAME, "--dry-run", "--results-dir", str(tmp_path)]) == 0  # none done there
-    assert "12 cells: 0 done, 12 pending" in capsys.readouterr().out
+    assert "15 cells: 0 done, 15 pending" in capsys.readouterr().out
     with pytest.raises(ValueError, match="takes no --set"):
         gail_goal.check_override("learning_rate", 1e-3)
 
@@ -74,6 +76,24 @@ def test_a_tiny_no_termination_cell_runs_through_the_real_path(monkeypatch, tmp_
     monkeypatch.setattr(gail_goal, "STATE_DIR", tmp_path / "state")
     gail_goal.run(Cell.make(gail_goal.NAME, "Hopper-v4", "gail", 2, 0, 128, tiny), tmp_path / "long-pkg")
     assert (tmp_path / "state" / "long-pkg" / "latest").is_file()
+
+
+def test_a_tiny_gradient_penalty_cell_trains_the_penalized_gail_in_every_chunk(monkeypatch, tmp_path):
+    """The runner reopens each chunk from the last checkpoint's zip: the penalty must come back with it."""
+    from runner.train import last_checkpoint, reopen_learner
+    from sb3_slil.baselines.gail_penalty import PenalizedGAIL
+
+    monkeypatch.setattr(gail_goal, "EVAL_EVERY", 64)
+    monkeypatch.setattr(gail_goal, "N_EVAL", 1)
+    tiny = {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [8]},
+            "demo_batch_size": 64, "n_disc_updates_per_round": 1}
+    cell = Cell.make(gail_goal.NAME, "Walker2d-v4", "gail", 2, 0, 128,
+                     {**tiny, **gail_goal.overrides_of("gradient-penalty")})
+    rows = gail_goal.run(cell, tmp_path / "cell")
+    assert [r["env_steps"] for r in rows] == [64, 128]
+    learner = reopen_learner(cell, last_checkpoint(tmp_path / "cell"), seed=0)
+    assert isinstance(learner.trainer, PenalizedGAIL) and learner.trainer.disc_grad_penalty == 10.0
+    learner.env.close()
 
 
 @pytest.mark.parametrize("zip_has_ret_rms", [True, False])
@@ -123,6 +143,7 @@ def test_report_lines_up_the_variants_and_the_reference_cells(monkeypatch, tmp_p
         rows += _curve(gail_goal.NAME, "gail", seed, [0.5] * 20, gail_goal.overrides_of("no-termination"))
         rows += _curve(gail_goal.NAME, "gail", seed, [0.8] * 20, gail_goal.overrides_of("zoo-learner"))
         rows += _curve(gail_goal.NAME, "gail", seed, [0.3] * 20, gail_goal.overrides_of("weaker-discriminator"))
+        rows += _curve(gail_goal.NAME, "gail", seed, [0.6] * 20, gail_goal.overrides_of("gradient-penalty"))
         budget += _curve("stability_budget", "gail", seed, [0.15] * 40, {"learning_rate": 1e-5})
         ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.66] * 20, package="bfb95fc")
         ceiling += _curve("learner_ceiling", "zoo_tuned", seed, [0.3] * 20, task="Hopper-v4")
@@ -150,6 +171,9 @@ def test_report_lines_up_the_variants_and_the_reference_cells(monkeypatch, tmp_p
     weaker = next(line for line in table if line.startswith("| weaker-discriminator, 1M (`p`) |"))
     assert "| the discriminator's learning rate: 1e-4 (GAILLearner's 1e-3) | 0, 1, 2 |" in weaker
     assert weaker.endswith("| 0.30 ± 0.00 | not met |")
+    penalized = next(line for line in table if line.startswith("| gradient-penalty, 1M (`p`) |"))
+    assert "| the discriminator's loss: a gradient penalty of 10 (GAILLearner's none) | 0, 1, 2 |" in penalized
+    assert penalized.endswith("| 0.60 ± 0.00 | not met |")
     other = [line for line in table if line.startswith("| other, 1M (`p`) |")]
     assert len(other) == 2 and {line.split(" | ")[3] for line in other} == {"0.05", "0.07"}
     assert '`{"learning_rate":0.001}`' in other[0] + other[1]

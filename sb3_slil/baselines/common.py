@@ -14,7 +14,7 @@ from typing import List, Optional, Sequence, Union
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from sb3_slil.common.checks import check_seed, non_negative_int, positive_float, positive_int
+from sb3_slil.common.checks import check_seed, non_negative_float, non_negative_int, positive_float, positive_int
 from sb3_slil.common.env_ids import env_id_of
 from sb3_slil.common.errors import SLILInputError
 from sb3_slil.common.expert_data import expert_pairs
@@ -107,7 +107,7 @@ class StateActionRewardVecWrapper(VecEnvWrapper):
 
 
 __all__ = ["check_seed", "env_id_of", "expert_pairs", "find_normalize", "imitation_logger",
-           "install_beneath_normalize", "load_demonstrations", "make_env", "non_negative_int", "positive_float",
-           "positive_int", "ppo_settings",
+           "install_beneath_normalize", "load_demonstrations", "make_env", "non_negative_float",
+           "non_negative_int", "positive_float", "positive_int", "ppo_settings",
            "read_learner_of", "slil_only_keys", "StateActionRewardVecWrapper",
            "task_config"]

@@ -16,8 +16,9 @@ one round of generator samples, as its tuned MuJoCo settings have it); ``gen_tra
 (``imitation``'s default: one generator rollout a round, here slil.yml's 512 steps; its tuned MuJoCo settings
 have 4,096-16,384-step rollouts, so they update the discriminator 8-32 times less often per env step, which
 ``gen_train_timesteps`` reproduces without changing PPO's own rollout); ``disc_lr=1e-3`` (``imitation``'s default
-Adam learning rate, which its tuned settings keep).  Variable-horizon tasks (Hopper, Walker2d, Ant, Humanoid)
-need ``allow_variable_horizon=True``, always set here.
+Adam learning rate, which its tuned settings keep); ``disc_grad_penalty=0`` (none: ``imitation``'s GAIL
+itself; a positive coefficient trains :class:`sb3_slil.baselines.gail_penalty.PenalizedGAIL`).
+Variable-horizon tasks (Hopper, Walker2d, Ant, Humanoid) need ``allow_variable_horizon=True``, always set here.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from sb3_slil.baselines.common import (
     imitation_logger,
     load_demonstrations,
     make_env,
+    non_negative_float,
     positive_float,
     positive_int,
     ppo_settings,
@@ -59,6 +61,8 @@ class GAILLearner:
     :param gen_train_timesteps: generator env steps a round (PPO iterations on a fixed discriminator) before
         the round's discriminator updates; None: one PPO rollout (``n_steps × n_envs``).
     :param disc_lr: the discriminator's Adam learning rate.
+    :param disc_grad_penalty: the coefficient of a gradient penalty on the discriminator's logit
+        (:mod:`sb3_slil.baselines.gail_penalty`; 10 is WGAN-GP's and DAC's); 0, the default, adds none.
     :param tensorboard_log: a folder for TensorBoard logs (``gail/`` beneath it), or None.
     :param verbose: 1 logs to stdout too.
     :param allow_other_env: accept demonstrations recorded on another env id.
@@ -71,7 +75,7 @@ class GAILLearner:
     def __init__(self, env: Union[str, VecEnv], demonstrations=None, n_demonstrations: Optional[int] = None,
                  seed: int = 0, device="auto", demo_batch_size: int = 512, n_disc_updates_per_round: int = 8,
                  gen_replay_buffer_capacity: Optional[int] = None, gen_train_timesteps: Optional[int] = None,
-                 disc_lr: float = 1e-3,
+                 disc_lr: float = 1e-3, disc_grad_penalty: float = 0.0,
                  tensorboard_log: Optional[str] = None, verbose: int = 0, allow_other_env: bool = False,
                  **ppo_kwargs):
         from imitation.algorithms.adversarial.gail import GAIL
@@ -88,6 +92,7 @@ class GAILLearner:
         self.gen_train_timesteps = None if gen_train_timesteps is None else positive_int(
             gen_train_timesteps, "gen_train_timesteps")
         self.disc_lr = positive_float(disc_lr, "disc_lr")
+        self.disc_grad_penalty = non_negative_float(disc_grad_penalty, "disc_grad_penalty")
         self.ppo_kwargs = dict(ppo_kwargs)
         self.tensorboard_log, self.verbose, self.allow_other_env = tensorboard_log, int(verbose), allow_other_env
         kwargs, n_envs, normalize = ppo_settings(self.env_id, self.ppo_kwargs)
@@ -109,13 +114,18 @@ class GAILLearner:
         self.reward_net = BasicRewardNet(raw.observation_space, raw.action_space,
                                          normalize_input_layer=RunningNorm)
         self.logger = imitation_logger(tensorboard_log, verbose, "gail")
+        trainer_kwargs: Dict[str, Any] = {}
+        if self.disc_grad_penalty > 0:  # without one, imitation's GAIL itself, so the default trains as it did
+            from sb3_slil.baselines.gail_penalty import PenalizedGAIL as GAIL
+
+            trainer_kwargs["disc_grad_penalty"] = self.disc_grad_penalty
         self.trainer = GAIL(demonstrations=trajectories, demo_batch_size=self.demo_batch_size, venv=raw,
                             gen_algo=self.gen_algo, reward_net=self.reward_net,
                             n_disc_updates_per_round=self.n_disc_updates_per_round,
                             gen_replay_buffer_capacity=self.gen_replay_buffer_capacity,
                             gen_train_timesteps=self.gen_train_timesteps,
                             disc_opt_kwargs={"lr": self.disc_lr}, allow_variable_horizon=True,
-                            custom_logger=self.logger)
+                            custom_logger=self.logger, **trainer_kwargs)
         if self.normalizer is not None:
             # GAIL wrapped the raw envs (buffer for the discriminator, then its reward); the policy's
             # normalization goes back on top of that, so the discriminator and the demonstrations stay raw
@@ -188,7 +198,7 @@ class GAILLearner:
             "n_demonstrations": self.n_demonstrations, "demo_batch_size": self.demo_batch_size,
             "n_disc_updates_per_round": self.n_disc_updates_per_round,
             "gen_replay_buffer_capacity": self.gen_replay_buffer_capacity, "disc_lr": self.disc_lr,
-            "gen_train_timesteps": self.gen_train_timesteps,
+            "gen_train_timesteps": self.gen_train_timesteps, "disc_grad_penalty": self.disc_grad_penalty,
             "ppo_kwargs": self.ppo_kwargs, "num_timesteps": self.gen_algo.num_timesteps,
             "observation_space": self.gen_algo.observation_space, "action_space": self.gen_algo.action_space,
         }
@@ -216,6 +226,7 @@ class GAILLearner:
         settings = {k: data[k] for k in ("seed", "n_demonstrations", "demo_batch_size", "n_disc_updates_per_round",
                                           "gen_replay_buffer_capacity", "disc_lr")}
         settings["gen_train_timesteps"] = data.get("gen_train_timesteps")  # absent from zips saved before it
+        settings["disc_grad_penalty"] = data.get("disc_grad_penalty", 0.0)  # as gen_train_timesteps
         learner = cls(env, demonstrations=demonstrations, device=device, **{**settings, **data["ppo_kwargs"],
                                                                            **kwargs})
         learner.gen_algo.policy.load_state_dict(params["policy"])

@@ -117,6 +117,7 @@ from sb3_slil.baselines.common import (
     imitation_logger,
     load_demonstrations,
     make_env,
+    non_negative_float,
     non_negative_int,
     positive_float,
     positive_int,
@@ -362,7 +363,7 @@ class GPRIL:
         self.policy_steps = positive_int(policy_steps, "policy_steps")
         self.batch_size = positive_int(batch_size, "batch_size")
         self.learning_rate = positive_float(learning_rate, "learning_rate")
-        self.beta_pi, self.beta_d = _weight(beta_pi, "beta_pi"), _weight(beta_d, "beta_d")
+        self.beta_pi, self.beta_d = non_negative_float(beta_pi, "beta_pi"), non_negative_float(beta_d, "beta_d")
         if self.beta_pi == 0 and self.beta_d == 0:
             raise SLILInputError("beta_pi and beta_d are both 0: the policy would not be trained")
         self.max_grad_norm = None if max_grad_norm is None else positive_float(max_grad_norm, "max_grad_norm")
@@ -667,13 +668,6 @@ class GPRIL:
         learner.skipped_policy_steps = int(data.get("skipped_policy_steps", 0))
         learner.skipped_predecessor_steps = int(data.get("skipped_predecessor_steps", 0))
         return learner
-
-
-def _weight(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not 0 <= value < float("inf"):
-        raise SLILInputError(f"{name} must be a finite number >= 0, got {value!r}")
-    return float(value)
 
 
 def env_settings(env_id: Optional[str], hyperparams: Dict[str, Any]):

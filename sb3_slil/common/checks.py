@@ -40,4 +40,11 @@ def positive_float(value: Any, name: str) -> float:
     return float(value)
 
 
-__all__ = ["MAX_SEED", "check_seed", "non_negative_int", "positive_float", "positive_int"]
+def non_negative_float(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not 0 <= value < float("inf"):
+        raise SLILInputError(f"{name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+__all__ = ["MAX_SEED", "check_seed", "non_negative_float", "non_negative_int", "positive_float", "positive_int"]

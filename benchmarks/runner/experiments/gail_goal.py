@@ -17,7 +17,11 @@ GAIL on Walker2d-v4 with 18 demonstrations, seeds 0-2, from one base with one th
 - ``weaker-discriminator``: the discriminator's learning rate changed alone, from GAILLearner's 1e-3 to
   :data:`WEAKER_DISC_LR` (1e-4), 1M env steps.  The three variants above found the base's discriminator too
   strong (accuracy on the generator 0.98-1.00, the reward a step collapsing toward 0) and GAIL's tuned entry's
-  (1.2e-5) at chance (a survival bonus); 1e-4 lies between the two, a decade from each.
+  (1.2e-5) at chance (a survival bonus); 1e-4 lies between the two, a decade from each;
+- ``gradient-penalty``: the discriminator's loss changed alone, by a gradient penalty of coefficient
+  :data:`GRAD_PENALTY` (10, WGAN-GP's and DAC's; ``sb3_slil.baselines.gail_penalty``), 1M env steps.  The weaker
+  discriminator saturated as the base's did (accuracy on the generator 0.99-1.00): a slower learning rate only
+  delays a discriminator whose logit may grow without bound; the penalty bounds its slope instead.
 
 The report sets beside them the cells that other experiments already run: GAIL on its own tuned entry (its
 Optuna study's winner) from ``stability_budget``, which changes the learner and the discriminator's settings
@@ -51,17 +55,21 @@ BASE_TIMESTEPS, TIMESTEPS = 2_000_000, 1_000_000
 CHANGED = {"base": "nothing (slil.yml's PPO, fall termination)",
            "zoo-learner": "the learner: RL-Zoo's tuned ppo.yml entry",
            "no-termination": "the termination: trained without it (fixed 1000-step episodes)",
-           "weaker-discriminator": "the discriminator's learning rate: 1e-4 (GAILLearner's 1e-3)"}
+           "weaker-discriminator": "the discriminator's learning rate: 1e-4 (GAILLearner's 1e-3)",
+           "gradient-penalty": "the discriminator's loss: a gradient penalty of 10 (GAILLearner's none)"}
 #: the weaker-discriminator variant's ``disc_lr``: between the base's (1e-3, saturates) and the tuned entry's
 #: (1.2e-5, at chance)
 WEAKER_DISC_LR = 1e-4
+#: the gradient-penalty variant's ``disc_grad_penalty``
+GRAD_PENALTY = 10.0
 NO_TERMINATION = {"terminate_when_unhealthy": False}
 STATE_DIR = Path(__file__).resolve().parents[2] / "results" / "gail_goal_state"
 #: CPU seconds per env step for --dry-run before cells have finished: GAIL on slil.yml's settings took about
 #: 2.2 ms a step in imitation_protocol's estimate (its comparison cells); RL-Zoo's Walker2d entry (20 epochs of
-#: batch 32) was 1.9x slil.yml's PPO on the true reward (learner_ceiling's COST)
+#: batch 32) was 1.9x slil.yml's PPO on the true reward (learner_ceiling's COST); the penalty's second backward
+#: pass through the discriminator a guess of 10% more
 SECONDS_PER_STEP = {"base": 2.2e-3, "no-termination": 2.2e-3, "zoo-learner": 3.4e-3,
-                    "weaker-discriminator": 2.2e-3}
+                    "weaker-discriminator": 2.2e-3, "gradient-penalty": 2.4e-3}
 
 
 def zoo_learner_overrides() -> Dict[str, Any]:
@@ -87,6 +95,8 @@ def overrides_of(variant: str) -> Dict[str, Any]:
         return {"env_kwargs": dict(NO_TERMINATION)}
     if variant == "weaker-discriminator":
         return {"disc_lr": WEAKER_DISC_LR}
+    if variant == "gradient-penalty":
+        return {"disc_grad_penalty": GRAD_PENALTY}
     raise ValueError(f"unknown gail_goal variant {variant!r}; known: {', '.join(CHANGED)}")
 
 
@@ -110,6 +120,8 @@ def grid() -> List[Cell]:
     # added after the first three variants had run (session 35): last, seed by seed
     weaker = overrides_of("weaker-discriminator")
     cells += [Cell.make(NAME, TASK, "gail", N_DEMONSTRATIONS, seed, TIMESTEPS, weaker) for seed in SEEDS]
+    penalized = overrides_of("gradient-penalty")  # session 36
+    cells += [Cell.make(NAME, TASK, "gail", N_DEMONSTRATIONS, seed, TIMESTEPS, penalized) for seed in SEEDS]
     return cells
 
 
