@@ -207,3 +207,20 @@ def test_e28983b_is_declared_bfb95fc_only_while_git_says_they_differ_by_a_commen
         removed = " ".join(line[1:] for line in words if line.startswith("-") and not line.startswith("---"))
         added = " ".join(line[1:] for line in words if line.startswith("+") and not line.startswith("+++"))
         assert removed.split() == added.split()
+
+
+def test_c5e9fad_is_declared_bfb95fc_only_while_it_changes_the_gail_and_argument_check_files():
+    """c5e9fad adds an off-by-default gradient penalty to GAIL; every seed's cells of the tuned comparison count
+    as one version only because no other file of the package changed."""
+    import subprocess
+
+    assert provenance.declared_version("c5e9fad") == "bfb95fc"
+    root = Path(provenance.__file__).resolve().parents[2]
+    before, after = "5670be3", "b127ce6"  # sb3_slil/'s git trees of 96438e1 and c5e9fad (named entries in)
+    diff = subprocess.run(["git", "diff", "--name-only", before, after], cwd=root, capture_output=True, text=True)
+    if diff.returncode != 0:
+        pytest.skip(f"git objects {before}/{after} not in this clone: {diff.stderr.strip()}")
+    assert set(diff.stdout.split()) == {"baselines/common.py", "baselines/gail.py", "baselines/gail_penalty.py",
+                                        "baselines/gpril.py", "common/checks.py"}
+    for tree, version in ((before, "96438e1"), (after, "c5e9fad")):
+        assert provenance._tree_version(tree, root) == version

@@ -119,6 +119,10 @@ SAME_AS: Dict[str, Tuple[str, str]] = {
     "e28983b": ("bfb95fc", "bfb95fc rewraps a comment's lines in tasks/__init__.py and changes nothing else "
                            "(tests/test_provenance.py checks the diff); the learner ceiling's seed 0 and the "
                            "Reacher4 mixture cells ran at e28983b"),
+    "c5e9fad": ("bfb95fc", "adds GAILLearner's disc_grad_penalty, off by default: without it GAILLearner builds "
+                           "imitation's GAIL exactly as before (tests/test_gail_penalty.py), and a zip without "
+                           "the key loads as 0; the rest moves GPRIL's >= 0 check into common/checks.py "
+                           "unchanged (tests/test_provenance.py checks which files changed)"),
 }
 
 
