@@ -56,11 +56,16 @@ def test_the_zoo_learner_builds_rl_zoos_ppo_and_normalizes_gails_reward():
     venv.close()
 
 
-def test_a_tiny_no_termination_cell_runs_through_the_real_path(monkeypatch, tmp_path):
+@pytest.fixture
+def tiny(monkeypatch):
+    """GAIL settings for a 128-step cell evaluated (one episode) every 64 steps: two chunks, one reopen."""
     monkeypatch.setattr(gail_goal, "EVAL_EVERY", 64)
     monkeypatch.setattr(gail_goal, "N_EVAL", 1)
-    tiny = {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [8]},
+    return {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [8]},
             "demo_batch_size": 64, "n_disc_updates_per_round": 1}
+
+
+def test_a_tiny_no_termination_cell_runs_through_the_real_path(monkeypatch, tmp_path, tiny):
     cell = Cell.make(gail_goal.NAME, "Hopper-v4", "gail", 2, 0, 128,
                      {**tiny, "env_kwargs": dict(gail_goal.NO_TERMINATION)})
     rows = gail_goal.run(cell, tmp_path / "cell")
@@ -78,15 +83,11 @@ def test_a_tiny_no_termination_cell_runs_through_the_real_path(monkeypatch, tmp_
     assert (tmp_path / "state" / "long-pkg" / "latest").is_file()
 
 
-def test_a_tiny_gradient_penalty_cell_trains_the_penalized_gail_in_every_chunk(monkeypatch, tmp_path):
+def test_a_tiny_gradient_penalty_cell_trains_the_penalized_gail_in_every_chunk(tmp_path, tiny):
     """The runner reopens each chunk from the last checkpoint's zip: the penalty must come back with it."""
     from runner.train import last_checkpoint, reopen_learner
     from sb3_slil.baselines.gail_penalty import PenalizedGAIL
 
-    monkeypatch.setattr(gail_goal, "EVAL_EVERY", 64)
-    monkeypatch.setattr(gail_goal, "N_EVAL", 1)
-    tiny = {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [8]},
-            "demo_batch_size": 64, "n_disc_updates_per_round": 1}
     cell = Cell.make(gail_goal.NAME, "Walker2d-v4", "gail", 2, 0, 128,
                      {**tiny, **gail_goal.overrides_of("gradient-penalty")})
     rows = gail_goal.run(cell, tmp_path / "cell")
