@@ -41,6 +41,11 @@ sampler drew (from DRIL's study on; GAIL's and SLIL's failed trials were not rer
 protocol it was made with (task, demonstrations, env steps, evaluations) and refuses to go on under another, so
 that every trial of it had the same budget.
 
+A named search.  ``--search NAME`` tunes the method over a wider space than its own sampler's
+(:data:`sb3_slil.zoo.SEARCH_SAMPLERS`; GAIL's ``grad-penalty`` adds its discriminator's gradient-penalty
+coefficient), in a study of its own (``<method>-<task>-n<demonstrations>-<search>``) whose winner is written
+as ``<task>-<search>-tuned``: a study keeps the space its trials were drawn from.
+
 Writing the winner.  ``write`` puts the best complete trial's hyperparameters, over the base settings it trained
 on (the task's ``slil.yml`` entry, without SLIL's own keys for a method that drops them), into
 ``sb3_slil/data/hyperparams/<method>.yml`` as the named entry ``<task>-tuned`` (``--entry``), beside the task's
@@ -90,7 +95,7 @@ import threading
 import time
 import warnings
 from collections import Counter
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional
 
@@ -129,6 +134,8 @@ class Protocol:
     timesteps: int = 200_000
     eval_every: int = 50_000
     eval_episodes: int = 10
+    #: a named wider search space of the method (:data:`sb3_slil.zoo.SEARCH_SAMPLERS`), None: its own sampler
+    search: Optional[str] = None
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -145,6 +152,13 @@ class Protocol:
 
         if self.task not in TASKS:  # only a paper task has the expert and random returns a scaled return needs
             raise TuningError(f"task {self.task!r} is none of the paper's tasks: {', '.join(TASKS)}")
+        if self.search is not None:
+            from sb3_slil.zoo import SEARCH_SAMPLERS
+
+            known = sorted(name for method, name in SEARCH_SAMPLERS if method == self.method)
+            if self.search not in known:
+                raise TuningError(f"search {self.search!r}: {self.method} has "
+                                  + (f"the searches {', '.join(known)}" if known else "no search but its own"))
 
     @property
     def evaluations(self) -> List[int]:
@@ -158,10 +172,20 @@ class Protocol:
         from sb3_slil.common.paths import slug
 
         demos = "all" if self.n_demonstrations is None else self.n_demonstrations
-        return f"{self.method}-{slug(self.task)}-n{demos}"
+        search = "" if self.search is None else f"-{self.search}"
+        return f"{self.method}-{slug(self.task)}-n{demos}{search}"
+
+    def default_entry(self) -> str:
+        search = "" if self.search is None else f"-{self.search}"
+        return f"{self.task}{search}{NAMED_SUFFIX}"
 
     def attrs(self) -> Dict[str, Any]:
-        return {**dataclasses.asdict(self), "objective": OBJECTIVE}
+        """The protocol as a study stores it; ``search`` only when there is one, so that the studies made before
+        searches existed still match theirs."""
+        attrs = dataclasses.asdict(self)
+        if self.search is None:
+            del attrs["search"]
+        return {**attrs, "objective": OBJECTIVE}
 
 
 def default_storage(study: str) -> str:
@@ -207,16 +231,17 @@ def to_json(hyperparams: Dict[str, Any]) -> Dict[str, Any]:
         raise TuningError(f"sampled hyperparameters are not JSON data: {exc}") from None
 
 
-def sample_hyperparams(trial, method: str, task: str) -> Dict[str, Any]:
+def sample_hyperparams(trial, method: str, task: str, search: Optional[str] = None) -> Dict[str, Any]:
     """One trial's hyperparameters for ``method`` on ``task``, as JSON data: the method's sampler in
-    :data:`sb3_slil.zoo.METHOD_SAMPLERS` (RL-Zoo's signature, with the VecEnv's ``n_envs`` that
-    ``make_learner`` builds), plus ``normalize`` (:func:`sb3_slil.zoo.sample_normalize`) where the reward passes
-    through VecNormalize."""
+    :data:`sb3_slil.zoo.METHOD_SAMPLERS` (or the named ``search``'s in :data:`sb3_slil.zoo.SEARCH_SAMPLERS`;
+    RL-Zoo's signature, with the VecEnv's ``n_envs`` that ``make_learner`` builds), plus ``normalize``
+    (:func:`sb3_slil.zoo.sample_normalize`) where the reward passes through VecNormalize."""
     from sb3_slil.baselines import env_settings
-    from sb3_slil.zoo import METHOD_SAMPLERS, sample_normalize
+    from sb3_slil.zoo import METHOD_SAMPLERS, SEARCH_SAMPLERS, sample_normalize
 
     n_envs, _ = env_settings(method, task)
-    params = METHOD_SAMPLERS[method](trial, _n_actions(task), n_envs, {})
+    sampler = METHOD_SAMPLERS[method] if search is None else SEARCH_SAMPLERS[method, search]
+    params = sampler(trial, _n_actions(task), n_envs, {})
     if normalizes_reward(method):
         params["normalize"] = sample_normalize(trial)
     return to_json(params)
@@ -282,13 +307,14 @@ def objective(trial, protocol: Protocol, workdir_root: Path, keep: bool = False,
     its time limit, ``error``.
 
     :param workdir_root: the trial's cell folder goes beneath it (deleted afterwards unless ``keep``).
-    :param sample: ``sample(trial, method, task)`` -> hyperparameters; default :func:`sample_hyperparams`
-        (tests shrink the learner through it).
+    :param sample: ``sample(trial, method, task)`` -> hyperparameters; default :func:`sample_hyperparams` over
+        the protocol's search (tests shrink the learner through it).
     :param trial_minutes: the trial is pruned once it has run this long (None: no limit); :data:`TRIAL_MINUTES`.
     """
     import optuna
 
-    hyperparams = (sample or sample_hyperparams)(trial, protocol.method, protocol.task)
+    sample = sample or partial(sample_hyperparams, search=protocol.search)
+    hyperparams = sample(trial, protocol.method, protocol.task)
     seed = trial_seed(trial.number)
     eval_seeds = evaluation_env_seeds(seed, protocol.eval_episodes)
     trial.set_user_attr("hyperparams", hyperparams)
@@ -413,7 +439,7 @@ def open_study(protocol: Protocol, study: Optional[str] = None, storage: Optiona
         differ = ", ".join(f"{k}={made_with.get(k)!r} there, {v!r} here" for k, v in protocol.attrs().items()
                            if made_with.get(k) != v)
         raise TuningError(f"study {study!r} was made with another protocol ({differ}): every trial of a study has "
-                          "the same budget, so name another study")
+                          "the same budget and search space, so name another study")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         optuna.storages.fail_stale_trials(handle)
@@ -546,7 +572,8 @@ WHY_NO_ZOO_CONFIG = {"kde": "RL-Zoo's --algo kde reads slil.yml.",
 def write_best(protocol: Protocol, study: Optional[str] = None, storage: Optional[str] = None,
                entry: Optional[str] = None, force: bool = False, path: Optional[Path] = None,
                trial: Optional[int] = None, reason: Optional[str] = None) -> Path:
-    """Write the study's best complete trial as entry ``entry`` (default ``<task>-tuned``) of the method's
+    """Write the study's best complete trial as entry ``entry`` (default :meth:`Protocol.default_entry`:
+    ``<task>-tuned``, ``<task>-<search>-tuned`` for a named search) of the method's
     hyperparameters file (or ``path``), and link a new file into the repository's hyperparams/.  Returns the
     file.
 
@@ -557,7 +584,7 @@ def write_best(protocol: Protocol, study: Optional[str] = None, storage: Optiona
 
     from sb3_slil.common.zoo_config import hyperparams_file, write_entry
 
-    entry = entry or f"{protocol.task}{NAMED_SUFFIX}"
+    entry = entry or protocol.default_entry()
     if not entry.endswith(NAMED_SUFFIX):  # an env id, or a key RL-Zoo could read as one: not a named entry
         raise TuningError(f"--entry {entry!r}: a named entry's name ends in {NAMED_SUFFIX!r} (e.g. "
                           f"{protocol.task}{NAMED_SUFFIX}), so that nothing reads it by env id")
@@ -629,6 +656,12 @@ def show(protocol: Protocol, study: Optional[str] = None, storage: Optional[str]
 
 
 # ------------------------------------------------------------------------------------------------------ CLI
+def _search_names() -> List[tuple]:
+    from sb3_slil.zoo import SEARCH_SAMPLERS
+
+    return sorted(SEARCH_SAMPLERS)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="tune.py", description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -640,7 +673,9 @@ def build_parser() -> argparse.ArgumentParser:
     shared.add_argument("--timesteps", type=int, default=200_000, help="env steps a trial")
     shared.add_argument("--eval-every", type=int, default=50_000, help="env steps between a trial's evaluations")
     shared.add_argument("--eval-episodes", type=int, default=10, help="episodes an evaluation")
-    shared.add_argument("--study", help="the study's name (default <method>-<task>-n<demonstrations>)")
+    shared.add_argument("--search", help="a named wider search space of the method (sb3_slil.zoo.SEARCH_SAMPLERS: "
+                                         + ", ".join(f"{m} {n}" for m, n in _search_names()) + ")")
+    shared.add_argument("--study", help="the study's name (default <method>-<task>-n<demonstrations>[-<search>])")
     shared.add_argument("--storage", help="an Optuna RDB URL (default sqlite:///benchmarks/results/studies/"
                                           "<study>.db)")
     go = commands.add_parser("run", parents=[shared], help="add trials to the study")
@@ -687,7 +722,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         protocol = Protocol(args.method, args.task, args.n_demonstrations if args.n_demonstrations > 0 else None,
-                            args.timesteps, args.eval_every, args.eval_episodes)
+                            args.timesteps, args.eval_every, args.eval_episodes, args.search)
         if args.command == "run":
             for name in ("n_trials", "max_total_trials"):
                 value = getattr(args, name)
@@ -710,7 +745,7 @@ def main(argv=None) -> int:
         else:
             path = write_best(protocol, args.study, args.storage, args.entry, args.force, trial=args.trial,
                               reason=args.reason)
-            print(f"tune.py: wrote entry {args.entry or protocol.task + NAMED_SUFFIX} into {path}")
+            print(f"tune.py: wrote entry {args.entry or protocol.default_entry()} into {path}")
         return 0
     except (TuningError, SLILInputError) as exc:
         print(f"tune.py: error: {exc}", file=sys.stderr)

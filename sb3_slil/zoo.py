@@ -117,6 +117,18 @@ def sample_gail_params(trial, n_actions: int, n_envs: int, additional_args: dict
     return params
 
 
+def sample_penalized_gail_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
+    """:func:`sample_gail_params` plus the coefficient of the discriminator's gradient penalty
+    (``GAILLearner(disc_grad_penalty=...)``), log-uniform over 0.1-100 around DAC's 10.  A search of its own
+    (``benchmarks/tune.py run --method gail --search grad-penalty``) rather than a wider ``gail`` one, so that
+    the study drawn before the penalty existed keeps the space it was drawn from.
+
+    Not RL-Zoo's (``GAILLearner`` is no SB3 algorithm): ``benchmarks/tune.py`` uses it."""
+    params = sample_gail_params(trial, n_actions, n_envs, additional_args)
+    params["disc_grad_penalty"] = trial.suggest_float("disc_grad_penalty", 0.1, 100.0, log=True)
+    return params
+
+
 def sample_bc_params(trial, n_actions: int, n_envs: int, additional_args: dict) -> Dict[str, Any]:
     """BC's knobs: the learner's that apply to a policy trained on expert pairs alone (network size and activation
     with the PPO sampler's choices, log σ₀, learning rate, batch size, epochs); BC steps no env, so rollouts,
@@ -142,6 +154,10 @@ def sample_bc_params(trial, n_actions: int, n_envs: int, additional_args: dict) 
 #: method -> the sampler of its hyperparameters (the registry names each method's): ``benchmarks/tune.py`` tunes
 #: every method with these
 METHOD_SAMPLERS = {m.name: globals()[m.zoo_sampler] for m in METHODS.values() if m.zoo_sampler is not None}
+
+#: (method, search name) -> a sampler over a wider space than the method's own, for a study of its own
+#: (``benchmarks/tune.py run --search NAME``)
+SEARCH_SAMPLERS = {("gail", "grad-penalty"): sample_penalized_gail_params}
 
 #: RL-Zoo algo name -> its ``-optimize`` sampler: those of the methods RL-Zoo trains
 SAMPLERS = {name: sampler for name, sampler in METHOD_SAMPLERS.items() if name in ALGORITHMS}

@@ -83,6 +83,40 @@ def test_each_sampler_yields_settings_its_builder_takes(method):
     assert {"slil", "kde", "dril", "pwil_ppo", "gail", "bc"} <= set(tune.METHODS)
 
 
+def test_a_named_search_draws_its_knob_into_a_study_and_an_entry_of_its_own(tmp_path, monkeypatch):
+    protocol = tune.Protocol("gail", TASK, 4, search="grad-penalty")
+    assert protocol.default_study() == "gail-Walker2d-v4-n4-grad-penalty"
+    assert protocol.default_entry() == "Walker2d-v4-grad-penalty-tuned"
+    assert "search" not in tune.Protocol("gail", TASK, 4).attrs()  # the studies made before searches still match
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0), direction="maximize")
+    trial = study.ask()
+    params = tune.sample_hyperparams(trial, "gail", TASK, "grad-penalty")
+    assert params["disc_grad_penalty"] == trial.params["disc_grad_penalty"]
+    assert 0.1 <= params["disc_grad_penalty"] <= 100
+    assert "disc_lr" in params and "log_std_init" in trial.params  # GAIL's own space is inside it
+    assert "disc_grad_penalty" not in tune.sample_hyperparams(study.ask(), "gail", TASK)
+    learner = make_learner("gail", TASK, n_demonstrations=4, seed=0, device="cpu", **params)
+    assert learner.disc_grad_penalty == params["disc_grad_penalty"]
+    # a study keeps its space: the unpenalized study refuses the search, and the search refuses a method without it
+    storage = _storage(tmp_path)
+    tune.open_study(tune.Protocol("gail", TASK, 4), storage=storage)
+    with pytest.raises(tune.TuningError, match="search=None there, 'grad-penalty' here"):
+        tune.open_study(protocol, study="gail-Walker2d-v4-n4", storage=storage)
+    with pytest.raises(tune.TuningError, match="kde has no search but its own"):
+        tune.Protocol("kde", TASK, 4, search="grad-penalty")
+    # the objective draws from the protocol's search
+    seen = []
+
+    def recording(trial, method, task, search=None):
+        seen.append(search)
+        raise RuntimeError("drawn")
+
+    monkeypatch.setattr(tune, "sample_hyperparams", recording)
+    with pytest.raises(RuntimeError, match="drawn"):
+        tune.run(protocol, n_trials=1, storage=_storage(tmp_path, "penalized"))
+    assert seen == ["grad-penalty"]
+
+
 def test_a_study_resumes_from_its_file_and_refuses_another_protocol(tmp_path):
     protocol = tune.Protocol("bc", TASK, 4, eval_episodes=2)
     storage = _storage(tmp_path)
