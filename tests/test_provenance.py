@@ -224,3 +224,18 @@ def test_c5e9fad_is_declared_bfb95fc_only_while_it_changes_the_gail_and_argument
                                         "baselines/gpril.py", "common/checks.py"}
     for tree, version in ((before, "96438e1"), (after, "c5e9fad")):
         assert provenance._tree_version(tree, root) == version
+
+
+def test_d786200_is_declared_bfb95fc_only_while_it_changes_zoo_py_alone():
+    """d786200 adds a sampler that only benchmarks/tune.py --search uses; the tuned comparison's running seeds stay
+    one version only because no file a cell builds from changed."""
+    import subprocess
+
+    assert provenance.declared_version("d786200") == "bfb95fc"
+    root = Path(provenance.__file__).resolve().parents[2]
+    before, after = "b127ce6", "15922b1"  # sb3_slil/'s git trees of c5e9fad and d786200 (named entries in)
+    diff = subprocess.run(["git", "diff", "--name-only", before, after], cwd=root, capture_output=True, text=True)
+    if diff.returncode != 0:
+        pytest.skip(f"git objects {before}/{after} not in this clone: {diff.stderr.strip()}")
+    assert diff.stdout.split() == ["zoo.py"]
+    assert provenance._tree_version(after, root) == "d786200"

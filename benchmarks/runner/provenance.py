@@ -123,6 +123,9 @@ SAME_AS: Dict[str, Tuple[str, str]] = {
                            "imitation's GAIL exactly as before (tests/test_gail_penalty.py), and a zip without "
                            "the key loads as 0; the rest moves GPRIL's >= 0 check into common/checks.py "
                            "unchanged (tests/test_provenance.py checks which files changed)"),
+    "d786200": ("bfb95fc", "adds GAIL's penalized search space to zoo.py (SEARCH_SAMPLERS), which only "
+                           "benchmarks/tune.py --search draws from; no cell builds or trains differently "
+                           "(tests/test_provenance.py checks that zoo.py alone changed)"),
 }
 
 
