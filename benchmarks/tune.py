@@ -77,7 +77,10 @@ TPE sampler and median-pruner settings, its ``--n-trials`` / ``--max-total-trial
 runner's training and evaluation, which every method shares.  SAC's PWIL (``pwil``) is left out of this first
 pass: one 200k-step trial is about 1.5 CPU-hours here (8 times a PPO env step, the registry's ``cost``), and
 its SAC learner has none of the PPO knobs the others are tuned on (rollouts, epochs), so its study would be
-neither cheap nor the same search.
+neither cheap nor the same search.  GPRIL (``gpril``) is left out too: its learner is its own (a policy fitted to
+the likelihood of expert pairs and of its predecessor models' samples, no PPO), so RL-Zoo's PPO sampler has
+nothing to tune in it and no sampler of its knobs has been written; it is in neither the studies nor the tuned
+comparison.
 """
 
 from __future__ import annotations
@@ -107,7 +110,7 @@ BENCHMARKS = Path(__file__).resolve().parent
 REPOSITORY = BENCHMARKS.parent
 STUDIES = BENCHMARKS / "results" / "studies"
 
-#: the methods tuned here, each with its sampler in sb3_slil.zoo (SAC's PWIL left out: see the docstring)
+#: the methods tuned here, each with its sampler in sb3_slil.zoo (SAC's PWIL and GPRIL left out: see the docstring)
 METHODS = ("slil", "kde", "dril", "pwil_ppo", "gail", "bc")
 #: the experiment name of a trial's cell (the cell folder's name only; trials write no result rows)
 EXPERIMENT = "tuning"
@@ -139,8 +142,9 @@ class Protocol:
 
     def __post_init__(self):
         if self.method not in METHODS:
-            why = " (SAC's PWIL is left out of the first pass: see benchmarks/tune.py)" if self.method == "pwil" \
-                else ""
+            why = {"pwil": " (SAC's PWIL is left out of the first pass: see benchmarks/tune.py)",
+                   "gpril": " (GPRIL has no PPO to tune and no sampler of its own: see benchmarks/tune.py)"}
+            why = why.get(self.method, "")
             raise TuningError(f"method {self.method!r} is not tuned here{why}; tuned: {', '.join(METHODS)}")
         for name in ("timesteps", "eval_every", "eval_episodes"):
             value = getattr(self, name)

@@ -280,6 +280,8 @@ def test_a_chosen_trial_is_written_with_the_best_and_the_reason_in_its_comment(t
 def test_cli_refuses_bad_input_in_one_line(capsys):
     assert tune.main(["run", "--method", "pwil"]) == 2
     assert "SAC's PWIL is left out of the first pass" in capsys.readouterr().err
+    assert tune.main(["run", "--method", "gpril"]) == 2
+    assert "GPRIL has no PPO to tune and no sampler of its own" in capsys.readouterr().err
     assert tune.main(["run", "--method", "slil", "--timesteps", "0"]) == 2
     assert "timesteps must be a positive whole number" in capsys.readouterr().err
 
