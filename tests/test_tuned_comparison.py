@@ -217,6 +217,7 @@ def test_report_sets_each_method_beside_its_untuned_number_and_names_the_untuned
     assert f"`bc`: `{ENTRY}` of" in text
     assert "Not tuned yet (no `Walker2d-v4-tuned` entry, so not in the grid; their cells join it when their " \
            "study's winner is written): `slil`, `gail`, `pwil_ppo`, `kde`." in text
+    assert "Not tuned, so not here (the comparison has them on their defaults): `gpril`, `pwil` (why" in text
     assert "or `--set`): dril 1 cell." in text
     assert json.loads(rows[0]["overrides"]) == DRIL_ENTRY  # what a cell's row records: its entry in full
 

@@ -200,7 +200,10 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
               f"`benchmarks/results/{NAME}.csv`): " + ("; ".join(used) if used else "none yet") + ".",
               "", ("Not tuned yet (no `" + ENTRY + "` entry, so not in the grid; their cells join it when their "
                    "study's winner is written): " + ", ".join(f"`{m}`" for m in missing) + ".")
-              if missing else "Every method tune.py tunes has its entry.", ""]
+              if missing else "Every method tune.py tunes has its entry.",
+              "", "Not tuned, so not here (the comparison has them on their defaults): "
+              + ", ".join(f"`{m}`" for m in comparison.METHODS if m not in CANDIDATES)
+              + " (why: the docstring of `benchmarks/tune.py`).", ""]
     if left_out:
         lines += ["Left out: cells whose overrides are not their method's current entry (an entry rewritten "
                   "since, a method without one now, or `--set`): "
