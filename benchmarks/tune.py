@@ -573,6 +573,13 @@ WHY_NO_ZOO_CONFIG = {"kde": "RL-Zoo's --algo kde reads slil.yml.",
                      "bc": "RL-Zoo cannot train BC (no SB3 algorithm)."}
 
 
+def write_command(protocol: Protocol) -> str:
+    """The command that writes (``--force``: rewrites) the protocol's entry, as the entry's first line gives it:
+    a named search's entry comes from another study than the method's own, so the command names the search."""
+    search = f" --search {protocol.search}" if protocol.search else ""
+    return f"python benchmarks/tune.py write --method {protocol.method}{search}"
+
+
 def write_best(protocol: Protocol, study: Optional[str] = None, storage: Optional[str] = None,
                entry: Optional[str] = None, force: bool = False, path: Optional[Path] = None,
                trial: Optional[int] = None, reason: Optional[str] = None) -> Path:
@@ -632,7 +639,7 @@ def write_best(protocol: Protocol, study: Optional[str] = None, storage: Optiona
     header = NEW_FILE_HEADER.format(method=protocol.method, why=WHY_NO_ZOO_CONFIG.get(protocol.method, ""))
     new = not target.exists()
     write_entry(target, entry, tuned_entry(protocol, best), comment=tuple(comment), header=header, replace=force,
-                by="`python benchmarks/tune.py write` (--force)")
+                by=f"`{write_command(protocol)}` (--force)")
     if new and path is None:
         link = REPOSITORY / "hyperparams" / target.name
         if not link.exists():

@@ -83,6 +83,7 @@ def test_each_sampler_yields_settings_its_builder_takes(method):
     assert {"slil", "kde", "dril", "pwil_ppo", "gail", "bc"} <= set(tune.METHODS)
 
 
+@HAND_MADE
 def test_a_named_search_draws_its_knob_into_a_study_and_an_entry_of_its_own(tmp_path, monkeypatch):
     protocol = tune.Protocol("gail", TASK, 4, search="grad-penalty")
     assert protocol.default_study() == "gail-Walker2d-v4-n4-grad-penalty"
@@ -115,6 +116,14 @@ def test_a_named_search_draws_its_knob_into_a_study_and_an_entry_of_its_own(tmp_
     with pytest.raises(RuntimeError, match="drawn"):
         tune.run(protocol, n_trials=1, storage=_storage(tmp_path, "penalized"))
     assert seen == ["grad-penalty"]
+    # its entry is its own, and the entry's first line names the command that rewrites it, search included
+    monkeypatch.undo()
+    storage = _storage(tmp_path, "written")
+    _finished_study(protocol, storage, "gail", [0.2])
+    path = tmp_path / "gail.yml"
+    tune.write_best(protocol, storage=storage, path=path)
+    assert "Walker2d-v4-grad-penalty-tuned: written by `python benchmarks/tune.py write --method gail --search " \
+           "grad-penalty` (--force)" in path.read_text()
 
 
 def test_a_study_resumes_from_its_file_and_refuses_another_protocol(tmp_path):
@@ -247,6 +256,7 @@ def test_a_method_without_a_file_gets_one_for_its_named_entries(tmp_path):
     path = tmp_path / "bc.yml"
     tune.write_best(protocol, storage=storage, path=path)
     assert path.read_text().startswith("# bc hyperparameters in RL-Zoo's format: named entries only")
+    assert "written by `python benchmarks/tune.py write --method bc` (--force)" in path.read_text()
     entry = entry_hyperparams("bc", f"{TASK}-tuned", path=path)
     assert entry == study.best_trial.user_attrs["hyperparams"]
     learner = make_learner("bc", TASK, n_demonstrations=4, seed=0, device="cpu", **entry)

@@ -33,7 +33,7 @@ Walker2d-v4-tuned:
   vf_coef: 0.9180098915323979
 # <<< Walker2d-v4-tuned
 
-# >>> Walker2d-v4-grad-penalty-tuned: written by `python benchmarks/tune.py write` (--force); rewrite it the same way, not by hand
+# >>> Walker2d-v4-grad-penalty-tuned: written by `python benchmarks/tune.py write --method gail --search grad-penalty` (--force); rewrite it the same way, not by hand
 # Tuned 2026-12-25: the best of 14 complete and 6 pruned trials of study gail-Walker2d-v4-n4-grad-penalty
 # (sqlite:///benchmarks/results/studies/gail-Walker2d-v4-n4-grad-penalty.db), each 200,000 env steps on Walker2d-v4 with 4 demonstrations.
 # Trial 5: scaled return 0.175 on 10 deterministic episodes with the true reward,
