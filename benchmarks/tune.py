@@ -112,6 +112,9 @@ STUDIES = BENCHMARKS / "results" / "studies"
 
 #: the methods tuned here, each with its sampler in sb3_slil.zoo (SAC's PWIL and GPRIL left out: see the docstring)
 METHODS = ("slil", "kde", "dril", "pwil_ppo", "gail", "bc")
+#: the comparison's methods left out of tuning, with the refusal's reason
+NOT_TUNED_WHY = {"pwil": " (SAC's PWIL is left out of the first pass: see benchmarks/tune.py)",
+                 "gpril": " (GPRIL has no PPO to tune and no sampler of its own: see benchmarks/tune.py)"}
 #: the experiment name of a trial's cell (the cell folder's name only; trials write no result rows)
 EXPERIMENT = "tuning"
 #: trial n trains as cell seed FIRST_SEED + n: no experiment uses these seeds, so a trial never evaluates on the
@@ -142,9 +145,7 @@ class Protocol:
 
     def __post_init__(self):
         if self.method not in METHODS:
-            why = {"pwil": " (SAC's PWIL is left out of the first pass: see benchmarks/tune.py)",
-                   "gpril": " (GPRIL has no PPO to tune and no sampler of its own: see benchmarks/tune.py)"}
-            why = why.get(self.method, "")
+            why = NOT_TUNED_WHY.get(self.method, "")
             raise TuningError(f"method {self.method!r} is not tuned here{why}; tuned: {', '.join(METHODS)}")
         for name in ("timesteps", "eval_every", "eval_episodes"):
             value = getattr(self, name)
@@ -176,12 +177,15 @@ class Protocol:
         from sb3_slil.common.paths import slug
 
         demos = "all" if self.n_demonstrations is None else self.n_demonstrations
-        search = "" if self.search is None else f"-{self.search}"
-        return f"{self.method}-{slug(self.task)}-n{demos}{search}"
+        return f"{self.method}-{slug(self.task)}-n{demos}{self._search_suffix}"
 
     def default_entry(self) -> str:
-        search = "" if self.search is None else f"-{self.search}"
-        return f"{self.task}{search}{NAMED_SUFFIX}"
+        return f"{self.task}{self._search_suffix}{NAMED_SUFFIX}"
+
+    @property
+    def _search_suffix(self) -> str:
+        """What a named search adds to the study's and the entry's default names."""
+        return "" if self.search is None else f"-{self.search}"
 
     def attrs(self) -> Dict[str, Any]:
         """The protocol as a study stores it; ``search`` only when there is one, so that the studies made before
