@@ -32,16 +32,10 @@ EXPERIMENTS = ("gail_goal", "stability_budget")
 
 
 def read_scalars(tb_dir: Path) -> Dict[str, Dict[int, float]]:
-    """tag -> {step: value} over every event file under ``tb_dir`` (a resumed cell writes one file a chunk)."""
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    """tag -> {step: value} of :data:`TAGS` over every event file under ``tb_dir``."""
+    from runner.tb_logs import read_scalars as read
 
-    series: Dict[str, Dict[int, float]] = {tag: {} for tag in TAGS.values()}
-    for path in sorted(Path(tb_dir).rglob("events.out.tfevents.*")):
-        events = EventAccumulator(str(path), size_guidance={"scalars": 0})
-        events.Reload()
-        for tag in set(events.Tags()["scalars"]) & set(series):
-            series[tag].update({event.step: event.value for event in events.Scalars(tag)})
-    return series
+    return read(tb_dir, TAGS.values())
 
 
 def at_checkpoints(series: Dict[str, Dict[int, float]], every: int) -> List[Dict[str, float]]:
@@ -67,14 +61,12 @@ def at_checkpoints(series: Dict[str, Dict[int, float]], every: int) -> List[Dict
 
 def merge(kept: List[Dict], found: List[Dict]) -> List[Dict]:
     """The CSV's earlier rows with this machine's ``found`` ones over them, ordered by experiment, variant, seed
-    and env steps.  The logs live in each machine's cache, so a cell read on an earlier machine keeps its rows
-    (with their package); a row of the same cell, package and env steps read here replaces the earlier one."""
+    and env steps (:func:`runner.tb_logs.merge_rows`): a cell read on an earlier machine keeps its rows (with
+    their package); a row of the same cell, package and env steps read here replaces the earlier one."""
+    from runner.tb_logs import merge_rows
 
-    def key(row: Dict) -> tuple:
-        return (row["experiment"], row["variant"], int(row["seed"]), row["package"], int(row["env_steps"]))
-
-    by_key = {key(row): {c: row.get(c, "") for c in COLUMNS} for row in [*kept, *found]}
-    return [by_key[k] for k in sorted(by_key)]
+    return merge_rows(kept, found, COLUMNS, lambda row: (row["experiment"], row["variant"], int(row["seed"]),
+                                                         row["package"], int(row["env_steps"])))
 
 
 def rows(experiment_names, every: int, package: str, workroot: Path) -> List[Dict]:

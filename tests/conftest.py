@@ -49,3 +49,20 @@ def no_unpickling(monkeypatch):
     monkeypatch.setattr(cloudpickle, "loads", refuse)
     monkeypatch.setattr(pickle, "loads", refuse)
     monkeypatch.setattr(pickle, "load", refuse)
+
+
+def _write_events(folder, points):
+    """A TensorBoard event file in ``folder`` with ``points``: {tag: [(step, value), ...]}."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(folder))
+    for tag, values in points.items():
+        for step, value in values:
+            writer.add_scalar(tag, value, step)
+    writer.close()
+
+
+@pytest.fixture
+def write_events():
+    """``write_events(folder, {tag: [(step, value), ...]})``: a TensorBoard event file, as a learner writes."""
+    return _write_events

@@ -8,17 +8,6 @@ from runner import experiments
 from runner.dispatch import cell_workdir
 
 
-def _write_events(folder, points):
-    """A TensorBoard event file in ``folder`` with ``points``: {tag: [(step, value), ...]}."""
-    from torch.utils.tensorboard import SummaryWriter
-
-    writer = SummaryWriter(str(folder))
-    for tag, values in points.items():
-        for step, value in values:
-            writer.add_scalar(tag, value, step)
-    writer.close()
-
-
 def test_checkpoints_take_each_tags_value_logged_nearest_and_the_reward_a_step():
     series = {gd.TAGS["disc_acc_expert"]: {90: 0.5, 210: 1.0, 390: 0.9},
               gd.TAGS["disc_acc_gen"]: {100: 0.1, 310: 0.2},
@@ -33,13 +22,13 @@ def test_checkpoints_take_each_tags_value_logged_nearest_and_the_reward_a_step()
     assert gd.at_checkpoints({tag: {} for tag in gd.TAGS.values()}, 200) == []
 
 
-def test_a_resumed_cells_event_files_are_read_as_one_log_and_reported(tmp_path, monkeypatch):
+def test_a_resumed_cells_event_files_are_read_as_one_log_and_reported(tmp_path, write_events):
     cell = next(c for c in experiments.get("gail_goal").grid() if c.method == "gail")
     tb = cell_workdir(tmp_path, cell, "p") / "tb" / "gail"
     # a cell reopened after each chunk writes one file a chunk
-    _write_events(tb / "a", {gd.TAGS["disc_acc_gen"]: [(100, 0.25)], gd.TAGS["gail_return"]: [(100, 30.0)],
+    write_events(tb / "a", {gd.TAGS["disc_acc_gen"]: [(100, 0.25)], gd.TAGS["gail_return"]: [(100, 30.0)],
                              gd.TAGS["episode_length"]: [(100, 60.0)]})
-    _write_events(tb / "b", {gd.TAGS["disc_acc_gen"]: [(300, 0.75)]})
+    write_events(tb / "b", {gd.TAGS["disc_acc_gen"]: [(300, 0.75)]})
     series = gd.read_scalars(tb.parent)
     assert series[gd.TAGS["disc_acc_gen"]] == {100: 0.25, 300: 0.75}
     found = gd.rows(["gail_goal"], 200, "p", tmp_path)
