@@ -39,7 +39,8 @@ def test_windows_take_the_mean_of_the_updates_logged_in_each_and_keep_empty_ones
     assert rows[0]["clip_fraction"] == pytest.approx(0.3) and rows[0]["std"] == 1.0
     assert rows[1]["clip_fraction"] == "" and rows[1]["env_steps"] == 30  # an empty window keeps its end
     assert rows[2]["env_steps"] == 35 and rows[2]["clip_fraction"] == 0.9
-    assert list(tb_logs.every_ends(series, 20)) == [20, 40]
+    assert tb_logs.every_ends(series, 20) == [20, 35] and tb_logs.every_ends(series, 10) == [10, 20, 35]
+    assert tb_logs.every_ends({}, 20) == []
 
 
 def test_gails_generator_statistics_are_read_under_imitations_prefix(tmp_path, write_events):

@@ -16,11 +16,11 @@ def _cell(method, task="Walker2d-v4", n_demonstrations=4, seed=0):
 def test_rows_are_each_ppo_cells_windows_and_a_cell_without_updates_is_skipped(tmp_path, capsys, write_events):
     dril, bc_only = _cell("dril"), _cell("bc_only")
     write_events(cell_workdir(tmp_path, dril, "p") / "tb" / "dril_0",
-                  {"train/clip_fraction": [(30, 0.8), (60, 0.9), (130, 0.95)], "train/std": [(30, 0.1),
+                  {"train/clip_fraction": [(30, 0.8), (40, 0.9), (130, 0.95)], "train/std": [(30, 0.1),
                                                                                               (130, 0.02)]})
     write_events(cell_workdir(tmp_path, bc_only, "p") / "tb" / "slil_0", {"train/bc_loss": [(30, -1.0)]})
-    found = pu.rows(["tuned_comparison"], 100, "p", tmp_path)
-    assert [(r["method"], r["env_steps"], r["updates"]) for r in found] == [("dril", 60, 2), ("dril", 130, 1)]
+    found = pu.rows(["tuned_comparison"], 50, "p", tmp_path)  # windows end at 50, 100 (empty), 130
+    assert [(r["method"], r["env_steps"], r["updates"]) for r in found] == [("dril", 40, 2), ("dril", 130, 1)]
     assert found[0]["clip_fraction"] == pytest.approx(0.85) and found[1]["std"] == pytest.approx(0.02)
     assert "no PPO update in its log; skipped" in capsys.readouterr().out
 

@@ -71,7 +71,9 @@ def window_means(series: Dict[str, Dict[int, float]], ends: Iterable[int]) -> Li
     return rows
 
 
-def every_ends(series: Dict[str, Dict[int, float]], every: int) -> range:
-    """Window ends every ``every`` steps, far enough to hold the last logged step."""
+def every_ends(series: Dict[str, Dict[int, float]], every: int) -> List[int]:
+    """Window ends every ``every`` steps, the last one the last logged step, so the last window holds between a
+    half and one and a half ``every`` (a cell's last update, a few steps past its budget, closes the window
+    before it rather than opening one of its own)."""
     last = max((step for values in series.values() for step in values), default=0)
-    return range(every, last + every, every)
+    return [*range(every, last - every // 2, every), last] if last > 0 else []
