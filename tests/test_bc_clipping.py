@@ -19,7 +19,7 @@ def test_the_grid_pairs_each_learner_with_itself_without_the_bc_term(capsys):
     names = [experiments.get("bc_clipping").variant_name(c) for c in cells]
     assert names == list(bcc.variants())
     by_name = dict(zip(names, cells, strict=True))
-    for name in ("slil_tuned", "dril_tuned", "slil_defaults"):
+    for name in ("slil_tuned", "dril_tuned", "slil_defaults", "kde_tuned"):
         with_bc, without = by_name[name], by_name[name + "_no_bc"]
         assert with_bc.method == without.method and without.kwargs["bc_coef"] == 0.0
         assert {k: v for k, v in without.kwargs.items() if k != "bc_coef"} == \
@@ -29,7 +29,7 @@ def test_the_grid_pairs_each_learner_with_itself_without_the_bc_term(capsys):
     assert {(c.task, c.n_demonstrations, c.seed, c.timesteps) for c in cells} == {
         ("Walker2d-v4", 4, 0, 100_000)}
     assert sweep.main(["bc_clipping", "--dry-run"]) == 0
-    assert capsys.readouterr().out.splitlines()[-1].startswith("6 cells: ")
+    assert capsys.readouterr().out.splitlines()[-1].startswith("8 cells: ")
 
 
 def test_windows_take_the_mean_of_the_updates_logged_in_each_and_keep_empty_ones():

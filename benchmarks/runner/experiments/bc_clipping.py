@@ -14,7 +14,8 @@ imitation reward alone), on the same settings, seed and budget:
 - ``slil_tuned`` / ``slil_tuned_no_bc``: SLIL's entry ``Walker2d-v4-tuned``;
 - ``dril_tuned`` / ``dril_tuned_no_bc``: DRIL's entry ``Walker2d-v4-tuned``;
 - ``slil_defaults`` / ``slil_defaults_no_bc``: SLIL on ``slil.yml``'s settings (the untuned comparison's; the
-  second is the ablation's ``density_only``).
+  second is the ablation's ``density_only``);
+- ``kde_tuned`` / ``kde_tuned_no_bc``: KDE-SLIL's entry ``Walker2d-v4-tuned`` (added after the first six ran).
 
 Walker2d-v4, 4 demonstrations, seed 0, 100k env steps, evaluated every 50k (20 episodes on env seeds no training
 used, true reward, deterministic policy, scaled).  Each evaluation row also carries the PPO update statistics of
@@ -45,10 +46,11 @@ def variants() -> Dict[str, tuple]:
     """variant name -> (method, overrides), in the order they run and are reported."""
     from sb3_slil.common.zoo_config import entry_hyperparams
 
-    slil, dril = entry_hyperparams("slil", ENTRY), entry_hyperparams("dril", ENTRY)
+    slil, dril, kde = (entry_hyperparams(method, ENTRY) for method in ("slil", "dril", "kde"))
     return {"slil_tuned": ("slil", slil), "slil_tuned_no_bc": ("slil", {**slil, "bc_coef": 0.0}),
             "dril_tuned": ("dril", dril), "dril_tuned_no_bc": ("dril", {**dril, "bc_coef": 0.0}),
-            "slil_defaults": ("slil", {}), "slil_defaults_no_bc": ("slil", {"bc_coef": 0.0})}
+            "slil_defaults": ("slil", {}), "slil_defaults_no_bc": ("slil", {"bc_coef": 0.0}),
+            "kde_tuned": ("kde", kde), "kde_tuned_no_bc": ("kde", {**kde, "bc_coef": 0.0})}
 
 
 def grid() -> List[Cell]:
