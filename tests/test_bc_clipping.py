@@ -17,7 +17,11 @@ from sb3_slil.common import zoo_config
 def test_the_grid_pairs_each_learner_with_itself_without_the_bc_term(capsys):
     cells = bcc.grid()
     names = [experiments.get("bc_clipping").variant_name(c) for c in cells]
-    assert names == list(bcc.variants())
+    assert names == [*bcc.variants(), "slil_tuned, 500k", "slil_tuned_no_bc, 500k"]
+    long = cells[-2:]
+    assert [c.timesteps for c in long] == [500_000] * 2 and [c.kwargs for c in long] == [
+        bcc.variants()["slil_tuned"][1], bcc.variants()["slil_tuned_no_bc"][1]]
+    cells, names = cells[:-2], names[:-2]
     by_name = dict(zip(names, cells, strict=True))
     for name in ("slil_tuned", "dril_tuned", "slil_defaults", "kde_tuned"):
         with_bc, without = by_name[name], by_name[name + "_no_bc"]
@@ -29,7 +33,7 @@ def test_the_grid_pairs_each_learner_with_itself_without_the_bc_term(capsys):
     assert {(c.task, c.n_demonstrations, c.seed, c.timesteps) for c in cells} == {
         ("Walker2d-v4", 4, 0, 100_000)}
     assert sweep.main(["bc_clipping", "--dry-run"]) == 0
-    assert capsys.readouterr().out.splitlines()[-1].startswith("8 cells: ")
+    assert capsys.readouterr().out.splitlines()[-1].startswith("10 cells: ")
 
 
 def test_windows_take_the_mean_of_the_updates_logged_in_each_and_keep_empty_ones():
@@ -69,7 +73,7 @@ def test_a_tiny_cell_runs_through_the_real_path_and_each_row_carries_its_windows
 
 
 def test_report_lists_every_evaluation_of_each_variant_with_its_statistics(tmp_path):
-    cells = {bcc.variant_of(c.method, c.kwargs): c for c in bcc.grid()}
+    cells = {bcc.variant_of(c.method, c.kwargs, c.timesteps): c for c in bcc.grid()}
     rows = []
     for name, clip in (("slil_tuned", 0.93), ("slil_tuned_no_bc", 0.12)):
         cell = cells[name]

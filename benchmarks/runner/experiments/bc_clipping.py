@@ -17,11 +17,12 @@ imitation reward alone), on the same settings, seed and budget:
   second is the ablation's ``density_only``);
 - ``kde_tuned`` / ``kde_tuned_no_bc``: KDE-SLIL's entry ``Walker2d-v4-tuned`` (added after the first six ran).
 
-Walker2d-v4, 4 demonstrations, seed 0, 100k env steps, evaluated every 50k (20 episodes on env seeds no training
-used, true reward, deterministic policy, scaled).  Each evaluation row also carries the PPO update statistics of
-the window since the previous one, read from the cell's TensorBoard log (:mod:`runner.tb_logs`): clip fraction,
-approximate KL (last epoch), policy std and explained variance, each the mean over the window's updates; they
-are in the CSV, so the report does not need the machine the cell ran on.
+Walker2d-v4, 4 demonstrations, seed 0, 100k env steps (SLIL's tuned pair also 500k, the tuned comparison's
+budget, as ``slil_tuned, 500k`` and ``slil_tuned_no_bc, 500k``), evaluated every 50k (20 episodes on env seeds
+no training used, true reward, deterministic policy, scaled).  Each evaluation row also carries the PPO update
+statistics of the window since the previous one, read from the cell's TensorBoard log (:mod:`runner.tb_logs`):
+clip fraction, approximate KL (last epoch), policy std and explained variance, each the mean over the window's
+updates; they are in the CSV, so the report does not need the machine the cell ran on.
 
     python benchmarks/sweep.py bc_clipping [--workers 1]
 """
@@ -38,6 +39,8 @@ from runner.experiments import Experiment
 NAME, TASK, N_DEMONSTRATIONS, SEED, TIMESTEPS, EVAL_EVERY, N_EVAL = "bc_clipping", "Walker2d-v4", 4, 0, 100_000, \
     50_000, 20
 ENTRY = "Walker2d-v4-tuned"
+#: variants also run to the tuned comparison's budget, to see the statistics where its cells end
+LONG, LONG_VARIANTS = 500_000, ("slil_tuned", "slil_tuned_no_bc")
 #: the PPO statistics each evaluation row carries (columns of ``runner.tb_logs.PPO_TAGS``)
 UPDATE_COLUMNS = ("updates", "clip_fraction", "approx_kl", "std", "explained_variance", "clip_range")
 
@@ -54,19 +57,23 @@ def variants() -> Dict[str, tuple]:
 
 
 def grid() -> List[Cell]:
+    named = variants()
     return [Cell.make(NAME, TASK, method, N_DEMONSTRATIONS, SEED, TIMESTEPS, overrides)
-            for method, overrides in variants().values()]
+            for method, overrides in named.values()] + \
+        [Cell.make(NAME, TASK, named[name][0], N_DEMONSTRATIONS, SEED, LONG, named[name][1])
+         for name in LONG_VARIANTS]
 
 
-def variant_of(method: str, overrides: Dict[str, Any]) -> str:
+def variant_of(method: str, overrides: Dict[str, Any], timesteps: int = TIMESTEPS) -> str:
+    """The variant's name; a cell of :data:`LONG` env steps has its budget after it (``slil_tuned, 500k``)."""
     for name, (m, o) in variants().items():
         if (m, o) == (method, overrides):
-            return name
+            return name if int(timesteps) == TIMESTEPS else f"{name}, {int(timesteps) // 1000}k"
     return f"{method} {overrides}"
 
 
 def _variant(cell: Cell) -> str:
-    return variant_of(cell.method, dict(cell.overrides))
+    return variant_of(cell.method, dict(cell.overrides), cell.timesteps)
 
 
 def run(cell: Cell, workdir: Path) -> List[Dict]:
@@ -89,17 +96,20 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
     from runner.reporting import variant_groups, write_section
 
     def name_of(row) -> str:
-        return variant_of(row["method"], json.loads(row.get("overrides") or "{}"))
+        return variant_of(row["method"], json.loads(row.get("overrides") or "{}"), int(row["timesteps"]))
 
-    lines = [f"{TASK}, {N_DEMONSTRATIONS} demonstrations, seed {SEED}, {TIMESTEPS:,} env steps. Each learner "
-             "beside itself with `bc_coef = 0`. Scaled return at each evaluation (every "
+    lines = [f"{TASK}, {N_DEMONSTRATIONS} demonstrations, seed {SEED}, {TIMESTEPS:,} env steps "
+             f"(`, {LONG // 1000}k`: {LONG:,}, the tuned comparison's budget). Each learner beside itself with "
+             "`bc_coef = 0`. "
+             "Scaled return at each evaluation (every "
              f"{EVAL_EVERY:,} env steps, {N_EVAL} unseen-seed episodes, true reward); PPO's update statistics "
              "over each evaluation's window (mean over its `train()` calls, from the cell's TensorBoard log): "
              "the clip fraction (samples with |ratio − 1| > clip range), the approximate KL of the last epoch, "
              "the policy's std and the critic's explained variance.", "",
              "| variant | package | env steps | scaled return | clip range | clip fraction | approx. KL | "
              "policy std | explained variance | updates |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for name, package, curve, _ in variant_groups(rows, name_of, list(variants()), 1):
+    order = [*variants(), *(f"{name}, {LONG // 1000}k" for name in LONG_VARIANTS)]
+    for name, package, curve, _ in variant_groups(rows, name_of, order, 1):
         for row in curve:
             lines.append(f"| {name} | `{package}` | {int(row['env_steps']):,} | "
                          f"{_number(row, 'scaled_return', 2)} | {_number(row, 'clip_range', 2)} | "
