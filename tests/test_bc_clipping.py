@@ -17,7 +17,7 @@ from sb3_slil.common import zoo_config
 def test_the_grid_pairs_each_learner_with_itself_without_the_bc_term(capsys):
     cells = bcc.grid()
     names = [experiments.get("bc_clipping").variant_name(c) for c in cells]
-    assert names == [*bcc.variants(), "slil_tuned, 500k", "slil_tuned_no_bc, 500k"]
+    assert names == [*bcc.variants(), "slil_tuned_500k", "slil_tuned_no_bc_500k"]
     long = cells[-2:]
     assert [c.timesteps for c in long] == [500_000] * 2 and [c.kwargs for c in long] == [
         bcc.variants()["slil_tuned"][1], bcc.variants()["slil_tuned_no_bc"][1]]
@@ -34,6 +34,8 @@ def test_the_grid_pairs_each_learner_with_itself_without_the_bc_term(capsys):
         ("Walker2d-v4", 4, 0, 100_000)}
     assert sweep.main(["bc_clipping", "--dry-run"]) == 0
     assert capsys.readouterr().out.splitlines()[-1].startswith("10 cells: ")
+    assert sweep.main(["bc_clipping", "--only", "variant=slil_tuned_500k", "--dry-run"]) == 0  # no comma in it
+    assert capsys.readouterr().out.splitlines()[-1].startswith("1 cells: ")
 
 
 def test_windows_take_the_mean_of_the_updates_logged_in_each_and_keep_empty_ones():

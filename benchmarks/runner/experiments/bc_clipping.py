@@ -18,7 +18,7 @@ imitation reward alone), on the same settings, seed and budget:
 - ``kde_tuned`` / ``kde_tuned_no_bc``: KDE-SLIL's entry ``Walker2d-v4-tuned`` (added after the first six ran).
 
 Walker2d-v4, 4 demonstrations, seed 0, 100k env steps (SLIL's tuned pair also 500k, the tuned comparison's
-budget, as ``slil_tuned, 500k`` and ``slil_tuned_no_bc, 500k``), evaluated every 50k (20 episodes on env seeds
+budget, as ``slil_tuned_500k`` and ``slil_tuned_no_bc_500k``), evaluated every 50k (20 episodes on env seeds
 no training used, true reward, deterministic policy, scaled).  Each evaluation row also carries the PPO update
 statistics of the window since the previous one, read from the cell's TensorBoard log (:mod:`runner.tb_logs`):
 clip fraction, approximate KL (last epoch), policy std and explained variance, each the mean over the window's
@@ -65,10 +65,11 @@ def grid() -> List[Cell]:
 
 
 def variant_of(method: str, overrides: Dict[str, Any], timesteps: int = TIMESTEPS) -> str:
-    """The variant's name; a cell of :data:`LONG` env steps has its budget after it (``slil_tuned, 500k``)."""
+    """The variant's name; a cell of :data:`LONG` env steps has its budget after it (``slil_tuned_500k``: no
+    comma, so that ``--only variant=`` can name it)."""
     for name, (m, o) in variants().items():
         if (m, o) == (method, overrides):
-            return name if int(timesteps) == TIMESTEPS else f"{name}, {int(timesteps) // 1000}k"
+            return name if int(timesteps) == TIMESTEPS else f"{name}_{int(timesteps) // 1000}k"
     return f"{method} {overrides}"
 
 
@@ -99,7 +100,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
         return variant_of(row["method"], json.loads(row.get("overrides") or "{}"), int(row["timesteps"]))
 
     lines = [f"{TASK}, {N_DEMONSTRATIONS} demonstrations, seed {SEED}, {TIMESTEPS:,} env steps "
-             f"(`, {LONG // 1000}k`: {LONG:,}, the tuned comparison's budget). Each learner beside itself with "
+             f"(`_{LONG // 1000}k`: {LONG:,}, the tuned comparison's budget). Each learner beside itself with "
              "`bc_coef = 0`. "
              "Scaled return at each evaluation (every "
              f"{EVAL_EVERY:,} env steps, {N_EVAL} unseen-seed episodes, true reward); PPO's update statistics "
@@ -108,7 +109,7 @@ def report(rows: List[Dict[str, str]], results_dir: Path) -> None:
              "the policy's std and the critic's explained variance.", "",
              "| variant | package | env steps | scaled return | clip range | clip fraction | approx. KL | "
              "policy std | explained variance | updates |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    order = [*variants(), *(f"{name}, {LONG // 1000}k" for name in LONG_VARIANTS)]
+    order = [*variants(), *(f"{name}_{LONG // 1000}k" for name in LONG_VARIANTS)]
     for name, package, curve, _ in variant_groups(rows, name_of, order, 1):
         for row in curve:
             lines.append(f"| {name} | `{package}` | {int(row['env_steps']):,} | "
