@@ -443,3 +443,49 @@ def test_trajectory_lists_get_the_same_finite_checks_as_files(cartpole):
         SLIL("MlpPolicy", "CartPole-v1", demonstrations=poisoned, flow=flow, **TINY)
     with pytest.raises(SLILInputError, match="n_demonstrations=9, but the demonstrations hold 4 trajectories"):
         SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, n_demonstrations=9, **TINY)
+
+
+def test_bc_after_ppo_runs_ppos_epochs_without_the_bc_term_then_as_many_bc_steps(cartpole, monkeypatch):
+    """bc_in_ppo_update=False: an open iteration's PPO update carries no expert rows (its ratios compare a policy
+    the BC term has not moved), then BC takes the steps and pairs the fused minibatches would have carried."""
+    demos, flow = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, lambda_gate=2,
+                 bc_in_ppo_update=False, **TINY)
+    model.set_logger(Logger(None, []))
+    events = []
+    from sb3_slil.common.imitation_ppo import ImitationPPO
+
+    original_bc, original_ppo = model._train_bc, ImitationPPO.train
+    monkeypatch.setattr(model, "_train_bc", lambda **kw: events.append(("bc", kw)) or original_bc(**kw))
+    monkeypatch.setattr(model, "_prepare_fused_bc", lambda: pytest.fail("the BC term was fused into PPO's loss"))
+
+    def ppo_train(self):
+        events.append(("ppo", self._fused_bc))
+        return original_ppo(self)
+
+    monkeypatch.setattr(ImitationPPO, "train", ppo_train)
+    assert _updates(model, 4) == [True] * 4
+    assert events == [("bc", {}), ("ppo", None), ("bc", {"steps": 2, "batch_size": 64}),
+                      ("bc", {}), ("ppo", None), ("bc", {"steps": 2, "batch_size": 64})]
+
+
+def test_bc_in_ppo_update_is_saved_and_a_zip_without_it_loads_as_eq_4s_fused_term(cartpole, tmp_path):
+    import json
+    import zipfile
+
+    demos, flow = cartpole
+    model = SLIL("MlpPolicy", "CartPole-v1", demonstrations=demos, flow=flow, bc_in_ppo_update=False, **TINY)
+    model.save(tmp_path / "after.zip")
+    assert SLIL.load(tmp_path / "after.zip", demonstrations=demos, flow=flow).bc_in_ppo_update is False
+    # the same zip with the setting taken out of its description, as one saved before the setting existed
+    from sb3_slil.common.safe_zip import SAFE_MEMBER
+
+    with zipfile.ZipFile(tmp_path / "after.zip") as source, zipfile.ZipFile(tmp_path / "old.zip", "w") as out:
+        for item in source.infolist():
+            payload = source.read(item)
+            if item.filename == SAFE_MEMBER:
+                description = json.loads(payload)
+                del description["attributes"]["bc_in_ppo_update"]
+                payload = json.dumps(description).encode()
+            out.writestr(item, payload)
+    assert SLIL.load(tmp_path / "old.zip", demonstrations=demos, flow=flow).bc_in_ppo_update is True

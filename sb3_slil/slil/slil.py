@@ -95,6 +95,10 @@ class SLIL(SafeSaveLoad, ImitationPPO):
     :param use_density_reward: ``False`` trains the BC term alone (the ``"bc_only"`` ablation): iterations whose
         gate is open still collect a rollout (so env steps count alike) but train BC on as many expert pairs as
         PPO's minibatches would have carried, and no flow is loaded.
+    :param bc_in_ppo_update: ``True`` (Eq. 4, the default): with the gate open the BC term joins each PPO
+        minibatch's loss.  ``False``: PPO's epochs run on the density reward alone, then as many BC steps on as
+        many expert pairs as the minibatches would have carried, so the policy PPO's ratios compare with is not
+        moved by the BC term during PPO's epochs (the ``bc_clipping`` experiment's question).
     :param allow_other_env: accept demonstrations or a flow recorded on another env id than ``env``'s
         (deliberate transfer between tasks with the same spaces; a warning instead of an error).
     :param flow_kwargs: without ``flow=``, fit the flow on the demonstrations with these changes to the default
@@ -113,7 +117,7 @@ class SLIL(SafeSaveLoad, ImitationPPO):
                  bc_steps: Optional[int] = None, n_demonstrations: Optional[int] = None,
                  reward: str = DEFAULT_REWARD, reward_min: Optional[float] = None,
                  reward_max: Optional[float] = None, absorbing: Optional[bool] = None,
-                 use_density_reward: bool = True, allow_other_env: bool = False,
+                 use_density_reward: bool = True, bc_in_ppo_update: bool = True, allow_other_env: bool = False,
                  flow_kwargs: Optional[Dict[str, Any]] = None, _init_setup_model: bool = True, **ppo_kwargs):
         ppo_kwargs.setdefault("rollout_buffer_class", DeferredRewardRolloutBuffer)
         super().__init__(policy, env, _init_setup_model=False, **ppo_kwargs)
@@ -122,6 +126,7 @@ class SLIL(SafeSaveLoad, ImitationPPO):
         self.n_demonstrations, self.reward = n_demonstrations, reward
         self.reward_min, self.reward_max, self.absorbing = reward_min, reward_max, absorbing
         self.use_density_reward, self.allow_other_env = use_density_reward, allow_other_env
+        self.bc_in_ppo_update = bc_in_ppo_update
         self.flow_kwargs = flow_kwargs
         self._check_settings()
         self.demonstrations, self.flow = demonstrations, flow
@@ -145,6 +150,7 @@ class SLIL(SafeSaveLoad, ImitationPPO):
         self.bc_coef = float(bc_coef)
         self.reward = check_reward_mode(self.reward)
         self.use_density_reward = bool(self.use_density_reward)
+        self.bc_in_ppo_update = bool(self.bc_in_ppo_update)  # a zip saved before it existed loads as True
         self.allow_other_env = bool(self.allow_other_env)
         self.flow_kwargs = check_flow_kwargs(self.flow_kwargs)
 
@@ -261,7 +267,7 @@ class SLIL(SafeSaveLoad, ImitationPPO):
     def train(self) -> None:
         self.logger.record("train/gate_open", int(self._gate_open))
         if self._gate_open and self.use_density_reward:
-            if self.bc_coef > 0:
+            if self.bc_coef > 0 and self.bc_in_ppo_update:
                 self._prepare_fused_bc()
                 try:
                     super().train()  # PPO on the density reward (second term of Eq. 4) plus the BC term
@@ -270,7 +276,9 @@ class SLIL(SafeSaveLoad, ImitationPPO):
                 losses = self._fused_bc_losses
                 self.logger.record("train/bc_loss", float(np.mean(losses)) if losses else float("nan"))
             else:
-                super().train()  # density_only: PPO alone
+                super().train()  # density_only: PPO alone; or PPO's epochs first, then the BC term
+                if self.bc_coef > 0:
+                    self._train_bc(steps=self._n_ppo_minibatches(), batch_size=self.batch_size)
         elif self.bc_coef > 0:
             # a closed gate, or bc_only: BC alone; bc_only's open iterations take the expert pairs PPO's
             # minibatches would have carried (same steps and batch), so only the density term differs
