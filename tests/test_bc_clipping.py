@@ -17,13 +17,15 @@ from sb3_slil.common import zoo_config
 def test_the_grid_pairs_each_learner_with_itself_without_the_bc_term(capsys):
     cells = bcc.grid()
     names = [experiments.get("bc_clipping").variant_name(c) for c in cells]
-    assert names == [*bcc.variants(), "slil_tuned_500k", "slil_tuned_no_bc_500k"]
-    long = cells[-2:]
-    assert [c.timesteps for c in long] == [500_000] * 2 and [c.kwargs for c in long] == [
-        bcc.variants()["slil_tuned"][1], bcc.variants()["slil_tuned_no_bc"][1]]
-    cells, names = cells[:-2], names[:-2]
+    assert names == [*bcc.variants(), "slil_tuned_500k", "slil_tuned_no_bc_500k", "slil_tuned_bc_after_500k"]
+    long = cells[-3:]
+    assert [c.timesteps for c in long] == [500_000] * 3 and [c.kwargs for c in long] == [
+        bcc.variants()[name][1] for name in ("slil_tuned", "slil_tuned_no_bc", "slil_tuned_bc_after")]
+    cells, names = cells[:-3], names[:-3]
+    after = cells[names.index("slil_tuned_bc_after")]
+    assert after.kwargs == {**cells[names.index("slil_tuned")].kwargs, "bc_in_ppo_update": False}
     by_name = dict(zip(names, cells, strict=True))
-    for name in ("slil_tuned", "dril_tuned", "slil_defaults", "kde_tuned"):
+    for name in ("slil_tuned", "dril_tuned", "slil_defaults", "kde_tuned"):  # each with its no_bc partner
         with_bc, without = by_name[name], by_name[name + "_no_bc"]
         assert with_bc.method == without.method and without.kwargs["bc_coef"] == 0.0
         assert {k: v for k, v in without.kwargs.items() if k != "bc_coef"} == \
@@ -33,7 +35,7 @@ def test_the_grid_pairs_each_learner_with_itself_without_the_bc_term(capsys):
     assert {(c.task, c.n_demonstrations, c.seed, c.timesteps) for c in cells} == {
         ("Walker2d-v4", 4, 0, 100_000)}
     assert sweep.main(["bc_clipping", "--dry-run"]) == 0
-    assert capsys.readouterr().out.splitlines()[-1].startswith("10 cells: ")
+    assert capsys.readouterr().out.splitlines()[-1].startswith("12 cells: ")
     assert sweep.main(["bc_clipping", "--only", "variant=slil_tuned_500k", "--dry-run"]) == 0  # no comma in it
     assert capsys.readouterr().out.splitlines()[-1].startswith("1 cells: ")
 

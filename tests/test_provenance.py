@@ -239,3 +239,18 @@ def test_d786200_is_declared_bfb95fc_only_while_it_changes_zoo_py_alone():
         pytest.skip(f"git objects {before}/{after} not in this clone: {diff.stderr.strip()}")
     assert diff.stdout.split() == ["zoo.py"]
     assert provenance._tree_version(after, root) == "d786200"
+
+
+def test_c287f0a_is_declared_bfb95fc_only_while_it_changes_slil_py_alone():
+    """c287f0a adds SLIL's bc_in_ppo_update (off the default path: True trains as before), which only a cell
+    that sets it uses; every other SLIL cell keeps its version."""
+    import subprocess
+
+    assert provenance.declared_version("c287f0a") == "bfb95fc"
+    root = Path(provenance.__file__).resolve().parents[2]
+    before, after = "b12583e", "538c308"  # sb3_slil/'s git trees of d786200 and c287f0a (named entries in)
+    diff = subprocess.run(["git", "diff", "--name-only", before, after], cwd=root, capture_output=True, text=True)
+    if diff.returncode != 0:
+        pytest.skip(f"git objects {before}/{after} not in this clone: {diff.stderr.strip()}")
+    assert diff.stdout.split() == ["slil/slil.py"]
+    assert provenance._tree_version(after, root) == "c287f0a"

@@ -126,6 +126,10 @@ SAME_AS: Dict[str, Tuple[str, str]] = {
     "d786200": ("bfb95fc", "adds GAIL's penalized search space to zoo.py (SEARCH_SAMPLERS), which only "
                            "benchmarks/tune.py --search draws from; no cell builds or trains differently "
                            "(tests/test_provenance.py checks that zoo.py alone changed)"),
+    "c287f0a": ("bfb95fc", "adds SLIL's bc_in_ppo_update, True by default, where SLIL trains exactly as before "
+                           "(the fused BC term of Eq. 4; tests/test_slil.py); only a cell that sets it False, "
+                           "whose id then names it, takes the BC term after PPO's epochs "
+                           "(tests/test_provenance.py checks that slil/slil.py alone changed)"),
 }
 
 

@@ -15,14 +15,18 @@ imitation reward alone), on the same settings, seed and budget:
 - ``dril_tuned`` / ``dril_tuned_no_bc``: DRIL's entry ``Walker2d-v4-tuned``;
 - ``slil_defaults`` / ``slil_defaults_no_bc``: SLIL on ``slil.yml``'s settings (the untuned comparison's; the
   second is the ablation's ``density_only``);
-- ``kde_tuned`` / ``kde_tuned_no_bc``: KDE-SLIL's entry ``Walker2d-v4-tuned`` (added after the first six ran).
+- ``kde_tuned`` / ``kde_tuned_no_bc``: KDE-SLIL's entry ``Walker2d-v4-tuned`` (added after the first six ran);
+- ``slil_tuned_bc_after``: SLIL's entry with ``bc_in_ppo_update=False``: the same BC term and pairs, taken after
+  PPO's epochs instead of inside its minibatches, so that PPO's ratios compare a policy only PPO moved (added
+  once the first eight had shown the BC term clips; its return against ``slil_tuned``'s is the test of whether
+  the density reward adds more when PPO's update sees it).
 
-Walker2d-v4, 4 demonstrations, seed 0, 100k env steps (SLIL's tuned pair also 500k, the tuned comparison's
-budget, as ``slil_tuned_500k`` and ``slil_tuned_no_bc_500k``), evaluated every 50k (20 episodes on env seeds
-no training used, true reward, deterministic policy, scaled).  Each evaluation row also carries the PPO update
-statistics of the window since the previous one, read from the cell's TensorBoard log (:mod:`runner.tb_logs`):
-clip fraction, approximate KL (last epoch), policy std and explained variance, each the mean over the window's
-updates; they are in the CSV, so the report does not need the machine the cell ran on.
+Walker2d-v4, 4 demonstrations, seed 0, 100k env steps (SLIL's tuned variants also 500k, the tuned comparison's
+budget, as ``slil_tuned_500k``, ``slil_tuned_no_bc_500k`` and ``slil_tuned_bc_after_500k``), evaluated every 50k
+(20 episodes on env seeds no training used, true reward, deterministic policy, scaled).  Each evaluation row also
+carries the PPO update statistics of the window since the previous one, read from the cell's TensorBoard log
+(:mod:`runner.tb_logs`): clip fraction, approximate KL (last epoch), policy std and explained variance, each the
+mean over the window's updates; they are in the CSV, so the report does not need the machine the cell ran on.
 
 Found (package ``bfb95fc``, session 39): on SLIL's settings, tuned and untuned, and on KDE-SLIL's, the BC term
 is what clips (50-100k: 0.45 against 0.18, 0.53 against 0.19, 0.94 against 0.22, with and without it); tuned
@@ -45,7 +49,7 @@ NAME, TASK, N_DEMONSTRATIONS, SEED, TIMESTEPS, EVAL_EVERY, N_EVAL = "bc_clipping
     50_000, 20
 ENTRY = "Walker2d-v4-tuned"
 #: variants also run to the tuned comparison's budget, to see the statistics where its cells end
-LONG, LONG_VARIANTS = 500_000, ("slil_tuned", "slil_tuned_no_bc")
+LONG, LONG_VARIANTS = 500_000, ("slil_tuned", "slil_tuned_no_bc", "slil_tuned_bc_after")
 #: the PPO statistics each evaluation row carries (columns of ``runner.tb_logs.PPO_TAGS``)
 UPDATE_COLUMNS = ("updates", "clip_fraction", "approx_kl", "std", "explained_variance", "clip_range")
 
@@ -58,7 +62,8 @@ def variants() -> Dict[str, tuple]:
     return {"slil_tuned": ("slil", slil), "slil_tuned_no_bc": ("slil", {**slil, "bc_coef": 0.0}),
             "dril_tuned": ("dril", dril), "dril_tuned_no_bc": ("dril", {**dril, "bc_coef": 0.0}),
             "slil_defaults": ("slil", {}), "slil_defaults_no_bc": ("slil", {"bc_coef": 0.0}),
-            "kde_tuned": ("kde", kde), "kde_tuned_no_bc": ("kde", {**kde, "bc_coef": 0.0})}
+            "kde_tuned": ("kde", kde), "kde_tuned_no_bc": ("kde", {**kde, "bc_coef": 0.0}),
+            "slil_tuned_bc_after": ("slil", {**slil, "bc_in_ppo_update": False})}
 
 
 def grid() -> List[Cell]:
