@@ -29,9 +29,10 @@ carries the PPO update statistics of the window since the previous one, read fro
 mean over the window's updates; they are in the CSV, so the report does not need the machine the cell ran on.
 
 Found (package ``bfb95fc``, session 39): on SLIL's settings, tuned and untuned, and on KDE-SLIL's, the BC term
-is what clips (50-100k: 0.45 against 0.18, 0.53 against 0.19, 0.94 against 0.22, with and without it); tuned
-SLIL's clip fraction climbs to 0.58 by 500k as its std falls to 0.03.  DRIL's entry clips 0.81-0.87 without its
-BC term too: its own PPO settings do it (RESULTS.md, the findings after this experiment's section).
+is what clips (50-100k: 0.45 against 0.18, 0.53 against 0.19, 0.94 against 0.22, with and without it), through
+the narrow policy it fits: ``slil_tuned_bc_after`` clips as much as ``slil_tuned`` (0.47 and 0.45 at 100k, 0.60
+and 0.58 at 500k, the same std) and scores the same (0.95 and 0.94 at 500k).  DRIL's entry clips 0.81-0.87
+without its BC term too: its own PPO settings do it (RESULTS.md, the findings after this experiment's section).
 
     python benchmarks/sweep.py bc_clipping [--workers 1]
 """
