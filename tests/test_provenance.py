@@ -226,31 +226,26 @@ def test_c5e9fad_is_declared_bfb95fc_only_while_it_changes_the_gail_and_argument
         assert provenance._tree_version(tree, root) == version
 
 
-def test_d786200_is_declared_bfb95fc_only_while_it_changes_zoo_py_alone():
-    """d786200 adds a sampler that only benchmarks/tune.py --search uses; the tuned comparison's running seeds stay
-    one version only because no file a cell builds from changed."""
+#: a version declared bfb95fc because it changes one file no existing cell builds from: (version, sb3_slil/'s git
+#: tree before and after it, named entries in, and the one file that changed), with why no cell trains otherwise
+ONE_FILE_CHANGES = [
+    # d786200 adds a sampler that only benchmarks/tune.py --search uses
+    ("d786200", "b127ce6", "15922b1", "zoo.py"),
+    # c287f0a adds SLIL's bc_in_ppo_update, off the default path (True trains as before): only a cell that sets it
+    # False, whose id then names it, uses it
+    ("c287f0a", "b12583e", "538c308", "slil/slil.py"),
+]
+
+
+@pytest.mark.parametrize("version, before, after, changed", ONE_FILE_CHANGES)
+def test_a_one_file_change_is_declared_bfb95fc_only_while_that_file_alone_changed(version, before, after, changed):
+    """The tuned comparison's running seeds stay one version only because no file a cell builds from changed."""
     import subprocess
 
-    assert provenance.declared_version("d786200") == "bfb95fc"
+    assert provenance.declared_version(version) == "bfb95fc"
     root = Path(provenance.__file__).resolve().parents[2]
-    before, after = "b127ce6", "15922b1"  # sb3_slil/'s git trees of c5e9fad and d786200 (named entries in)
     diff = subprocess.run(["git", "diff", "--name-only", before, after], cwd=root, capture_output=True, text=True)
     if diff.returncode != 0:
         pytest.skip(f"git objects {before}/{after} not in this clone: {diff.stderr.strip()}")
-    assert diff.stdout.split() == ["zoo.py"]
-    assert provenance._tree_version(after, root) == "d786200"
-
-
-def test_c287f0a_is_declared_bfb95fc_only_while_it_changes_slil_py_alone():
-    """c287f0a adds SLIL's bc_in_ppo_update (off the default path: True trains as before), which only a cell
-    that sets it uses; every other SLIL cell keeps its version."""
-    import subprocess
-
-    assert provenance.declared_version("c287f0a") == "bfb95fc"
-    root = Path(provenance.__file__).resolve().parents[2]
-    before, after = "b12583e", "538c308"  # sb3_slil/'s git trees of d786200 and c287f0a (named entries in)
-    diff = subprocess.run(["git", "diff", "--name-only", before, after], cwd=root, capture_output=True, text=True)
-    if diff.returncode != 0:
-        pytest.skip(f"git objects {before}/{after} not in this clone: {diff.stderr.strip()}")
-    assert diff.stdout.split() == ["slil/slil.py"]
-    assert provenance._tree_version(after, root) == "c287f0a"
+    assert diff.stdout.split() == [changed]
+    assert provenance._tree_version(after, root) == version
