@@ -19,7 +19,6 @@ earlier machines read (:func:`merge`); a cell resumed here from repository state
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 from typing import Dict, List
 
@@ -100,21 +99,12 @@ def main(argv=None) -> int:
     from runner.dispatch import default_workroot
     from runner.provenance import code_version
     from runner.reporting import RESULTS_DIR, read_rows, write_rows, write_section
+    from runner.tb_logs import reader_arguments
 
-    parser = argparse.ArgumentParser(prog="gail_discriminator.py", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--experiment", action="append", help=f"default: {', '.join(EXPERIMENTS)}")
-    parser.add_argument("--every", type=int, default=200_000, help="env steps between the rows of a cell")
-    args = parser.parse_args(argv)
-    if args.every < 1:
-        parser.error(f"--every {args.every}: need at least 1")
-    from runner import experiments
-
-    unknown = [name for name in args.experiment or () if name not in experiments.known()]
-    if unknown:
-        parser.error(f"--experiment {unknown[0]}: no such experiment; known: {', '.join(experiments.known())}")
+    names, every = reader_arguments("gail_discriminator.py", __doc__, EXPERIMENTS, 200_000,
+                                    "env steps between the rows of a cell", argv)
     package = code_version()["package"]
-    found = rows(args.experiment or EXPERIMENTS, args.every, package, default_workroot())
+    found = rows(names, every, package, default_workroot())
     if not found:
         print("gail_discriminator.py: no GAIL cell of these experiments has run here on this package version")
         return 1
@@ -133,7 +123,7 @@ def main(argv=None) -> int:
               "D's accuracy on the expert's and on the generator's transitions (mean over the round's updates), "
               "the GAIL reward (`-log(1 - D)`, what PPO maximizes) a step and summed over a training episode, "
               "and the training episodes' true return and length (the env as the cell trains on it: without "
-              f"fall termination in `no-termination`), each the value logged nearest every {args.every:,} env "
+              f"fall termination in `no-termination`), each the value logged nearest every {every:,} env "
               "steps. Raw rows: `benchmarks/results/gail_discriminator.csv`."]
     write_section("gail_discriminator", "What GAIL's discriminator does in training (issue 30)", lines)
     return 0

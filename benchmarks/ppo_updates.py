@@ -21,7 +21,6 @@ cache, so the CSV keeps the rows earlier machines read.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 from typing import Dict, List, Optional
 
@@ -150,21 +149,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     from runner.dispatch import default_workroot
     from runner.provenance import code_version
     from runner.reporting import RESULTS_DIR, read_rows, write_rows, write_section
+    from runner.tb_logs import reader_arguments
 
-    parser = argparse.ArgumentParser(prog="ppo_updates.py", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--experiment", action="append", help=f"default: {', '.join(EXPERIMENTS)}")
-    parser.add_argument("--every", type=int, default=50_000, help="env steps a window")
-    args = parser.parse_args(argv)
-    if args.every < 1:
-        parser.error(f"--every {args.every}: need at least 1")
-    from runner import experiments
-
-    unknown = [name for name in args.experiment or () if name not in experiments.known()]
-    if unknown:
-        parser.error(f"--experiment {unknown[0]}: no such experiment; known: {', '.join(experiments.known())}")
+    names, every = reader_arguments("ppo_updates.py", __doc__, EXPERIMENTS, 50_000, "env steps a window", argv)
     package = code_version()["package"]
-    found = rows(args.experiment or EXPERIMENTS, args.every, package, default_workroot())
+    found = rows(names, every, package, default_workroot())
     if not found:
         print("ppo_updates.py: no PPO-based cell of these experiments has run here on this package version")
         return 1
@@ -180,7 +169,7 @@ def main(argv: Optional[List[str]] = None) -> int:
              "approximate KL of the last epoch, likewise; the policy's standard deviation at the last update. "
              "Mean ± std over the seeds read; a cell still running shows its updates so far. Only cells that ran "
              "on a machine this script read them on are here. Raw rows (means over each window of "
-             f"{args.every:,} env steps): `benchmarks/results/ppo_updates.csv`."]
+             f"{every:,} env steps): `benchmarks/results/ppo_updates.csv`."]
     write_section("ppo_updates", "PPO's update inside each cell: clip fraction and policy std (issue 30)", lines)
     return 0
 

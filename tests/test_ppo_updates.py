@@ -57,3 +57,10 @@ def test_an_unknown_experiment_is_one_line_naming_it(capsys):
     assert exit_info.value.code == 2
     assert capsys.readouterr().err.strip().splitlines()[-1].startswith(
         "ppo_updates.py: error: --experiment nosuch: no such experiment; known: ")
+
+
+def test_a_window_of_no_env_steps_is_refused_in_one_line(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        pu.main(["--every", "0"])
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "ppo_updates.py: error: --every 0: need at least 1"

@@ -77,3 +77,24 @@ def every_ends(series: Dict[str, Dict[int, float]], every: int) -> List[int]:
     before it rather than opening one of its own)."""
     last = max((step for values in series.values() for step in values), default=0)
     return [*range(every, last - every // 2, every), last] if last > 0 else []
+
+
+def reader_arguments(prog: str, description: str, default_experiments: Sequence[str], every: int,
+                     every_help: str, argv=None):
+    """The command line of a script that reads cells' logs (``--experiment`` repeated, ``--every`` env steps):
+    (the experiment names, default ``default_experiments``; ``every``), each refused in one line when bad."""
+    import argparse
+
+    from runner import experiments
+
+    parser = argparse.ArgumentParser(prog=prog, description=description,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--experiment", action="append", help=f"default: {', '.join(default_experiments)}")
+    parser.add_argument("--every", type=int, default=every, help=every_help)
+    args = parser.parse_args(argv)
+    if args.every < 1:
+        parser.error(f"--every {args.every}: need at least 1")
+    unknown = [name for name in args.experiment or () if name not in experiments.known()]
+    if unknown:
+        parser.error(f"--experiment {unknown[0]}: no such experiment; known: {', '.join(experiments.known())}")
+    return list(args.experiment or default_experiments), args.every
